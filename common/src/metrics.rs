@@ -1,0 +1,181 @@
+//! What a run is judged by: tracking error `e = x_m - x_s`, the delayed error
+//! `x_m - x_s(t - Ts(t))` (what the master actually feels), condition (11), and the final
+//! gravity estimates against the true parameters.
+
+use crate::scenario::Scenario;
+use crate::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Length of the closing window over which steady-state figures are taken, s.
+pub const LAST_WINDOW_S: f64 = 5.0;
+
+/// Statistics of an error signal over a run, m. Part of `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    /// Root mean square of `|e|` over all samples.
+    pub rms_m: f64,
+    /// Largest `|e|`.
+    pub max_m: f64,
+    /// RMS of `|e|` over the last 5 s (the whole run if it is shorter).
+    pub rms_last5s_m: f64,
+    /// Largest `|e|` over the last 5 s.
+    pub max_last5s_m: f64,
+    /// The error vector at the last sample.
+    pub final_m: [f64; 2],
+}
+
+/// Error statistics of samples `(t_s, e)` taken on a uniform grid of a run of `duration_s`.
+pub fn error_stats(samples: impl IntoIterator<Item = (f64, Vec2)>, duration_s: f64) -> ErrorStats {
+    let window_start_s = duration_s - LAST_WINDOW_S;
+    let (mut sum, mut n, mut max) = (0.0, 0usize, 0.0f64);
+    let (mut wsum, mut wn, mut wmax) = (0.0, 0usize, 0.0f64);
+    let mut last = Vec2::zeros();
+    for (t, e) in samples {
+        let sq = e.norm_squared();
+        sum += sq;
+        n += 1;
+        max = max.max(sq.sqrt());
+        // A small tolerance keeps the row at exactly duration - 5 s in the window.
+        if t >= window_start_s - 1e-9 {
+            wsum += sq;
+            wn += 1;
+            wmax = wmax.max(sq.sqrt());
+        }
+        last = e;
+    }
+    let rms = |s: f64, n: usize| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
+    ErrorStats {
+        rms_m: rms(sum, n),
+        max_m: max,
+        rms_last5s_m: rms(wsum, wn),
+        max_last5s_m: wmax,
+        final_m: [last[0], last[1]],
+    }
+}
+
+/// Condition (11), `2 Bm Bs > Km Ks (Tm_bar^2 + Ts_bar^2)`, with both sides' values, and the
+/// weaker condition the proof's step (20) actually needs, `4 Bm Bs > Km Ks (Tm_bar + Ts_bar)^2`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StabilityCondition {
+    /// `2 Bm Bs`.
+    pub lhs: f64,
+    /// `Km Ks (Tm_bar^2 + Ts_bar^2)`.
+    pub rhs: f64,
+    /// `lhs > rhs`.
+    pub holds: bool,
+    /// `4 Bm Bs`.
+    pub weak_lhs: f64,
+    /// `Km Ks (Tm_bar + Ts_bar)^2`.
+    pub weak_rhs: f64,
+    /// `weak_lhs > weak_rhs`.
+    pub weak_holds: bool,
+    /// Master position gain, N/m.
+    pub km: f64,
+    /// Master damping, N s/m.
+    pub bm: f64,
+    /// Slave position gain, N/m.
+    pub ks: f64,
+    /// Slave damping, N s/m.
+    pub bs: f64,
+    /// Upper bound of `Tm`, s.
+    pub tm_bar_s: f64,
+    /// Upper bound of `Ts`, s.
+    pub ts_bar_s: f64,
+}
+
+impl StabilityCondition {
+    /// Evaluate (11) for gains and delay bounds.
+    pub fn evaluate(km: f64, bm: f64, ks: f64, bs: f64, tm_bar_s: f64, ts_bar_s: f64) -> Self {
+        let lhs = 2.0 * bm * bs;
+        let rhs = km * ks * (tm_bar_s.powi(2) + ts_bar_s.powi(2));
+        let weak_lhs = 4.0 * bm * bs;
+        let weak_rhs = km * ks * (tm_bar_s + ts_bar_s).powi(2);
+        StabilityCondition {
+            lhs,
+            rhs,
+            holds: lhs > rhs,
+            weak_lhs,
+            weak_rhs,
+            weak_holds: weak_lhs > weak_rhs,
+            km,
+            bm,
+            ks,
+            bs,
+            tm_bar_s,
+            ts_bar_s,
+        }
+    }
+
+    /// Evaluate (11) for a scenario.
+    pub fn of(s: &Scenario) -> Self {
+        Self::evaluate(
+            s.master.controller.k,
+            s.master.controller.b,
+            s.slave.controller.k,
+            s.slave.controller.b,
+            s.tm.upper_bound_s(),
+            s.ts.upper_bound_s(),
+        )
+    }
+}
+
+/// Final estimates against the truth, N m.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimates {
+    /// Slave `a_hat` at the end (the `a` in use for `known`/`none`).
+    pub slave_a_hat_final: [f64; 2],
+    /// The slave's true `a`.
+    pub slave_a_true: [f64; 2],
+    /// Master `a_hat` at the end.
+    pub master_a_hat_final: [f64; 2],
+    /// The master's true `a`.
+    pub master_a_true: [f64; 2],
+}
+
+/// The figures of one run, the core of `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunMetrics {
+    /// `e = x_m - x_s`.
+    pub tracking: ErrorStats,
+    /// `x_m - x_s(t - Ts(t))`, with the delayed position the master actually used.
+    pub delayed_tracking: ErrorStats,
+    /// Condition (11).
+    pub stability_condition: StabilityCondition,
+    /// Final gravity estimates.
+    pub estimates: Estimates,
+}
+
+/// Largest distance between two trajectories sampled on the same grid, m: the larger of the
+/// master's and the slave's position deviations.
+pub fn max_deviation_m(
+    a: impl IntoIterator<Item = (Vec2, Vec2)>,
+    b: impl IntoIterator<Item = (Vec2, Vec2)>,
+) -> f64 {
+    a.into_iter()
+        .zip(b)
+        .map(|((am, as_), (bm, bs))| (am - bm).norm().max((as_ - bs).norm()))
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_condition_numbers() {
+        let c = StabilityCondition::evaluate(20.0, 40.0, 40.0, 60.0, 0.5, 1.3);
+        assert_eq!(c.lhs, 4800.0);
+        assert!((c.rhs - 1552.0).abs() < 1e-9);
+        assert!(c.holds && c.weak_holds);
+    }
+
+    #[test]
+    fn error_stats_of_a_known_signal() {
+        let samples = (0..=10).map(|i| (i as f64, Vec2::new(if i >= 5 { 2.0 } else { 0.0 }, 0.0)));
+        let s = error_stats(samples, 10.0);
+        assert_eq!(s.max_m, 2.0);
+        assert_eq!(s.rms_last5s_m, 2.0);
+        assert!((s.rms_m - (6.0 * 4.0 / 11.0f64).sqrt()).abs() < 1e-12);
+        assert_eq!(s.final_m, [2.0, 0.0]);
+    }
+}

@@ -1,0 +1,140 @@
+//! One side of the link in closed loop: its arm (the plant), its controller half and, on the
+//! master, the operator. This is the unit each real-time process steps, and the simulator
+//! steps two of them.
+//!
+//! The state integrated by RK4 is `[q, q', a_hat]`: the adaptation law is integrated together
+//! with the plant, and the continuous-time feedback law (8) is evaluated at every RK4 stage.
+//! Only the remote position (`x_s(t - Ts)` on the master, `x_m(t - Tm)` on the slave) comes
+//! from outside, through a closure the caller chooses: a held network sample, or the
+//! continuous-delay history.
+
+use crate::arm::ArmParams;
+use crate::controller::ControllerHalf;
+use crate::operator::Operator;
+use crate::rk4;
+use crate::Vec2;
+use nalgebra::SVector;
+
+/// `[q1, q2, q1', q2', a_hat1, a_hat2]` in rad, rad/s, N m.
+pub type StateVector = SVector<f64, 6>;
+
+/// One side's integrated state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SideState(pub StateVector);
+
+impl SideState {
+    /// A state at rest at joint angles `q_rad` with estimate `a_hat`.
+    pub fn at_rest(q_rad: Vec2, a_hat: Vec2) -> Self {
+        SideState(StateVector::from_column_slice(&[
+            q_rad[0], q_rad[1], 0.0, 0.0, a_hat[0], a_hat[1],
+        ]))
+    }
+    /// Joint angles, rad.
+    #[inline]
+    pub fn q_rad(&self) -> Vec2 {
+        Vec2::new(self.0[0], self.0[1])
+    }
+    /// Joint rates, rad/s.
+    #[inline]
+    pub fn qd_rad_s(&self) -> Vec2 {
+        Vec2::new(self.0[2], self.0[3])
+    }
+    /// Gravity estimate in use, N m.
+    #[inline]
+    pub fn a_hat(&self) -> Vec2 {
+        Vec2::new(self.0[4], self.0[5])
+    }
+    /// Every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.0.iter().all(|v| v.is_finite())
+    }
+}
+
+/// What a side shows the world at one instant: what it publishes and logs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SideOutputs {
+    /// End-effector position, m.
+    pub x_m: Vec2,
+    /// End-effector velocity `J q'`, m/s.
+    pub xd_m_s: Vec2,
+    /// The paper's torque of (8) (`tau_m` or `tau_s`), N m.
+    pub tau_nm: Vec2,
+    /// Operator force `F_h` on the master, zero on the slave, N.
+    pub f_h_n: Vec2,
+}
+
+/// One side in closed loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSide {
+    /// The true arm: its g lives here and only here.
+    pub arm: ArmParams,
+    /// The controller half, which knows the geometry and, in `known` mode, the true `a`.
+    pub controller: ControllerHalf,
+    /// The operator's hand (master) or `Operator::None` (slave: no environment force).
+    pub operator: Operator,
+}
+
+impl ArmSide {
+    /// `d/dt [q, q', a_hat]` at time `t_s` with the remote position `x_remote_m`.
+    #[inline]
+    pub fn derivative(&self, t_s: f64, y: &StateVector, x_remote_m: Vec2) -> StateVector {
+        let s = SideState(*y);
+        let (q, qd, a_hat) = (s.q_rad(), s.qd_rad_s(), s.a_hat());
+        let u = self.controller.joint_torque(q, qd, a_hat, x_remote_m);
+        let f_ext = self.external_force_n(t_s, q, qd);
+        let qdd = self.arm.acceleration(q, qd, u, f_ext);
+        let a_rate = self.controller.a_hat_rate(q, qd, a_hat, x_remote_m);
+        StateVector::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], a_rate[0], a_rate[1]])
+    }
+
+    /// Task-space force the outside world applies to the end effector: `-F_h` (1).
+    #[inline]
+    fn external_force_n(&self, t_s: f64, q: Vec2, qd: Vec2) -> Vec2 {
+        if let Operator::None = self.operator {
+            return Vec2::zeros();
+        }
+        let k = self.controller.kinematics;
+        -self.operator.force_n(t_s, k.forward(q), k.jacobian(q) * qd)
+    }
+
+    /// Advance `state` from `t_s` by `dt_s`, reading the remote position at each RK4 stage time
+    /// through `remote(stage_time_s)`. A network side passes a closure that returns the held
+    /// sample.
+    #[inline]
+    pub fn step(
+        &self,
+        t_s: f64,
+        state: &SideState,
+        dt_s: f64,
+        mut remote: impl FnMut(f64) -> Vec2,
+    ) -> SideState {
+        let y = rk4::step(|t, y| self.derivative(t, y, remote(t)), t_s, &state.0, dt_s);
+        self.finish_step(y)
+    }
+
+    /// Post-step bookkeeping shared by every integrator of a side: projection of `a_hat`.
+    #[inline]
+    pub fn finish_step(&self, mut y: StateVector) -> SideState {
+        let a = self.controller.project(Vec2::new(y[4], y[5]));
+        y[4] = a[0];
+        y[5] = a[1];
+        SideState(y)
+    }
+
+    /// Position, velocity, torque and operator force at `t_s`.
+    pub fn outputs(&self, t_s: f64, state: &SideState, x_remote_m: Vec2) -> SideOutputs {
+        let (q, qd) = (state.q_rad(), state.qd_rad_s());
+        let k = self.controller.kinematics;
+        let x = k.forward(q);
+        let xd = k.jacobian(q) * qd;
+        let u = self
+            .controller
+            .joint_torque(q, qd, state.a_hat(), x_remote_m);
+        SideOutputs {
+            x_m: x,
+            xd_m_s: xd,
+            tau_nm: self.controller.paper_torque(u),
+            f_h_n: self.operator.force_n(t_s, x, xd),
+        }
+    }
+}

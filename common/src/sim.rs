@@ -1,0 +1,332 @@
+//! The offline closed-loop simulator: both sides in one process, with one of two delay models.
+//!
+//! - `continuous` (the paper's model): each side's delayed view of the other is read at every
+//!   RK4 stage time from the step-grid history by linear interpolation; both sides are
+//!   integrated as one coupled system, so a delay shorter than a step is exact too.
+//! - `sampled` (what a network does): each side emits a sample of its position every step; the
+//!   receiver holds the latest sample (highest sequence number) whose delivery time
+//!   `t_send + T(t_send)` has passed. Each side is then stepped on its own, with the held sample,
+//!   by exactly the function a real-time process calls ([`ArmSide::step`]).
+//!
+//! Before t = 0 a delayed signal equals the sender's initial position.
+
+use crate::delay::{DelayLine, DelayProfile};
+use crate::metrics::{error_stats, Estimates, RunMetrics, StabilityCondition};
+use crate::rk4;
+use crate::scenario::Scenario;
+use crate::side::{ArmSide, SideState};
+use crate::{Side, Vec2};
+use nalgebra::SVector;
+
+/// Tolerance on delivery times, s: a sample due at a tick is delivered at that tick even if
+/// floating point puts its due time a hair after it.
+pub const DELIVERY_EPS_S: f64 = 1e-9;
+
+/// Which delay semantics the simulator uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DelayModel {
+    /// Interpolated history read at each RK4 stage (the paper's model).
+    #[default]
+    Continuous,
+    /// Zero-order hold of the latest delivered sample (the network's model).
+    Sampled,
+}
+
+impl DelayModel {
+    /// The name used on the command line and in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            DelayModel::Continuous => "continuous",
+            DelayModel::Sampled => "sampled",
+        }
+    }
+}
+
+/// One logged instant of a run. Column contract of `trajectory.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryRow {
+    /// Time, s.
+    pub t_s: f64,
+    /// Master position, m.
+    pub x_m: Vec2,
+    /// Slave position, m.
+    pub x_s: Vec2,
+    /// Master velocity, m/s.
+    pub v_m: Vec2,
+    /// Slave velocity, m/s.
+    pub v_s: Vec2,
+    /// Master estimate in use, N m.
+    pub a_hat_m: Vec2,
+    /// Slave estimate in use, N m.
+    pub a_hat_s: Vec2,
+    /// `Tm(t)`, s.
+    pub tm_s: f64,
+    /// `Ts(t)`, s.
+    pub ts_s: f64,
+    /// Operator force `F_h`, N.
+    pub f_h: Vec2,
+    /// The slave position the master used, `x_s(t - Ts(t))`, m.
+    pub x_s_at_master: Vec2,
+    /// The master position the slave used, `x_m(t - Tm(t))`, m.
+    pub x_m_at_slave: Vec2,
+    /// `tau_m` of (8), N m.
+    pub tau_m: Vec2,
+    /// `tau_s` of (8), N m.
+    pub tau_s: Vec2,
+}
+
+/// A state became non-finite: the run is stopped rather than writing NaN.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the {side} state became non-finite at t = {t_s:.6} s (step {step}): {state:?}")]
+pub struct NonFinite {
+    /// Which side.
+    pub side: Side,
+    /// When, s.
+    pub t_s: f64,
+    /// Which step.
+    pub step: u64,
+    /// The offending `[q, q', a_hat]`.
+    pub state: [f64; 6],
+}
+
+/// Result of a run.
+#[derive(Debug, Clone)]
+pub struct SimOutput {
+    /// Logged rows, t = 0 and the final instant always included.
+    pub rows: Vec<TrajectoryRow>,
+    /// Figures of the run.
+    pub metrics: RunMetrics,
+}
+
+/// The figures of a run from its logged rows (the same function judges offline and
+/// distributed runs).
+pub fn metrics_from_rows(scenario: &Scenario, rows: &[TrajectoryRow]) -> RunMetrics {
+    let d = scenario.duration_s;
+    let last = rows.last();
+    let arr = |v: Vec2| [v[0], v[1]];
+    RunMetrics {
+        tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s)), d),
+        delayed_tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s_at_master)), d),
+        stability_condition: StabilityCondition::of(scenario),
+        estimates: Estimates {
+            slave_a_hat_final: last.map(|r| arr(r.a_hat_s)).unwrap_or_default(),
+            slave_a_true: arr(scenario.slave.arm.gravity_params()),
+            master_a_hat_final: last.map(|r| arr(r.a_hat_m)).unwrap_or_default(),
+            master_a_true: arr(scenario.master.arm.gravity_params()),
+        },
+    }
+}
+
+/// Run a scenario offline.
+pub fn simulate(scenario: &Scenario, model: DelayModel) -> Result<SimOutput, NonFinite> {
+    let rows = match model {
+        DelayModel::Continuous => run_continuous(scenario)?,
+        DelayModel::Sampled => run_sampled(scenario)?,
+    };
+    let metrics = metrics_from_rows(scenario, &rows);
+    Ok(SimOutput { rows, metrics })
+}
+
+fn check(side: Side, t_s: f64, step: u64, s: &SideState) -> Result<(), NonFinite> {
+    if s.is_finite() {
+        Ok(())
+    } else {
+        let mut state = [0.0; 6];
+        state.copy_from_slice(s.0.as_slice());
+        Err(NonFinite {
+            side,
+            t_s,
+            step,
+            state,
+        })
+    }
+}
+
+fn row(
+    sc: &Scenario,
+    t_s: f64,
+    (master, sm, rm): (&ArmSide, &SideState, Vec2),
+    (slave, ss, rs): (&ArmSide, &SideState, Vec2),
+) -> TrajectoryRow {
+    let om = master.outputs(t_s, sm, rm);
+    let os = slave.outputs(t_s, ss, rs);
+    TrajectoryRow {
+        t_s,
+        x_m: om.x_m,
+        x_s: os.x_m,
+        v_m: om.xd_m_s,
+        v_s: os.xd_m_s,
+        a_hat_m: sm.a_hat(),
+        a_hat_s: ss.a_hat(),
+        tm_s: sc.tm.delay_s(t_s),
+        ts_s: sc.ts.delay_s(t_s),
+        f_h: om.f_h_n,
+        x_s_at_master: rm,
+        x_m_at_slave: rs,
+        tau_m: om.tau_nm,
+        tau_s: os.tau_nm,
+    }
+}
+
+/// The receiving end of one direction of the sampled model: a delay line and a hold.
+#[derive(Debug, Clone)]
+pub struct SampledLink {
+    line: DelayLine<Vec2>,
+    held_seq: Option<u64>,
+    held_x_m: Vec2,
+}
+
+impl SampledLink {
+    /// A link that holds `x0_m` (the sender's initial position) until a sample arrives.
+    pub fn new(x0_m: Vec2) -> Self {
+        SampledLink {
+            line: DelayLine::new(),
+            held_seq: None,
+            held_x_m: x0_m,
+        }
+    }
+    /// The sender emits sample `seq` of position `x_m` at `t_send_s`.
+    pub fn send(&mut self, delay: &DelayProfile, seq: u64, t_send_s: f64, x_m: Vec2) {
+        self.line.push(t_send_s + delay.delay_s(t_send_s), seq, x_m);
+    }
+    /// Deliver everything due at `now_s` and return the held position: the delivered sample
+    /// with the highest sequence number so far.
+    pub fn receive(&mut self, now_s: f64) -> Vec2 {
+        while let Some((_, seq, x)) = self.line.pop_due(now_s + DELIVERY_EPS_S) {
+            if self.held_seq.is_none_or(|h| seq > h) {
+                self.held_seq = Some(seq);
+                self.held_x_m = x;
+            }
+        }
+        self.held_x_m
+    }
+}
+
+fn run_sampled(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
+    let master = sc.arm_side(Side::Master);
+    let slave = sc.arm_side(Side::Slave);
+    let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
+    // to_slave carries master samples (Tm), to_master slave samples (Ts).
+    let mut to_slave = SampledLink::new(sc.master.x0_m);
+    let mut to_master = SampledLink::new(sc.slave.x0_m);
+    let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
+    let (km, ks) = (
+        sc.master.controller.kinematics,
+        sc.slave.controller.kinematics,
+    );
+    for i in 0..=sc.steps {
+        let t = sc.t_s(i);
+        check(Side::Master, t, i, &sm)?;
+        check(Side::Slave, t, i, &ss)?;
+        // Each side publishes its sample of t_i, then reads what has arrived by t_i.
+        to_slave.send(&sc.tm, i, t, km.forward(sm.q_rad()));
+        to_master.send(&sc.ts, i, t, ks.forward(ss.q_rad()));
+        let rm = to_master.receive(t);
+        let rs = to_slave.receive(t);
+        if i % sc.log_every == 0 || i == sc.steps {
+            rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
+        }
+        if i == sc.steps {
+            break;
+        }
+        sm = master.step(t, &sm, sc.dt_s, |_| rm);
+        ss = slave.step(t, &ss, sc.dt_s, |_| rs);
+    }
+    Ok(rows)
+}
+
+/// Step-grid history of one side's position for the continuous model.
+struct History {
+    x0_m: Vec2,
+    dt_s: f64,
+    x_m: Vec<Vec2>,
+}
+
+impl History {
+    /// Position at `tau_s`, which may lie inside the current step `(t_n, t_stage]`: there the
+    /// stage's own position `x_stage` at `t_stage` closes the interpolation, which makes a zero
+    /// delay exact.
+    #[inline]
+    fn read(&self, tau_s: f64, t_stage_s: f64, x_stage: Vec2) -> Vec2 {
+        if tau_s <= 0.0 {
+            return self.x0_m;
+        }
+        let n = self.x_m.len() - 1; // index of t_n, the start of the current step
+        let t_n = n as f64 * self.dt_s;
+        if tau_s >= t_n {
+            let span = t_stage_s - t_n;
+            if span <= 0.0 {
+                return self.x_m[n];
+            }
+            let w = ((tau_s - t_n) / span).min(1.0);
+            return self.x_m[n] + (x_stage - self.x_m[n]) * w;
+        }
+        let k = ((tau_s / self.dt_s).floor() as usize).min(n - 1);
+        let w = tau_s / self.dt_s - k as f64;
+        self.x_m[k] + (self.x_m[k + 1] - self.x_m[k]) * w
+    }
+}
+
+fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
+    let master = sc.arm_side(Side::Master);
+    let slave = sc.arm_side(Side::Slave);
+    let (km, ks) = (
+        sc.master.controller.kinematics,
+        sc.slave.controller.kinematics,
+    );
+    let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
+    let cap = sc.steps as usize + 1;
+    let mut hm = History {
+        x0_m: sc.master.x0_m,
+        dt_s: sc.dt_s,
+        x_m: Vec::with_capacity(cap),
+    };
+    let mut hs = History {
+        x0_m: sc.slave.x0_m,
+        dt_s: sc.dt_s,
+        x_m: Vec::with_capacity(cap),
+    };
+    let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
+    for i in 0..=sc.steps {
+        let t = sc.t_s(i);
+        check(Side::Master, t, i, &sm)?;
+        check(Side::Slave, t, i, &ss)?;
+        let xm = km.forward(sm.q_rad());
+        let xs = ks.forward(ss.q_rad());
+        hm.x_m.push(xm);
+        hs.x_m.push(xs);
+        if i % sc.log_every == 0 || i == sc.steps {
+            let rm = hs.read(t - sc.ts.delay_s(t), t, xs);
+            let rs = hm.read(t - sc.tm.delay_s(t), t, xm);
+            rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
+        }
+        if i == sc.steps {
+            break;
+        }
+        let mut y = SVector::<f64, 12>::zeros();
+        y.fixed_rows_mut::<6>(0).copy_from(&sm.0);
+        y.fixed_rows_mut::<6>(6).copy_from(&ss.0);
+        let y = rk4::step(
+            |ts, y: &SVector<f64, 12>| {
+                let ym = y.fixed_rows::<6>(0).into_owned();
+                let ys = y.fixed_rows::<6>(6).into_owned();
+                let xm_stage = km.forward(Vec2::new(ym[0], ym[1]));
+                let xs_stage = ks.forward(Vec2::new(ys[0], ys[1]));
+                let rm = hs.read(ts - sc.ts.delay_s(ts), ts, xs_stage);
+                let rs = hm.read(ts - sc.tm.delay_s(ts), ts, xm_stage);
+                let mut dy = SVector::<f64, 12>::zeros();
+                dy.fixed_rows_mut::<6>(0)
+                    .copy_from(&master.derivative(ts, &ym, rm));
+                dy.fixed_rows_mut::<6>(6)
+                    .copy_from(&slave.derivative(ts, &ys, rs));
+                dy
+            },
+            t,
+            &y,
+            sc.dt_s,
+        );
+        sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
+        ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
+    }
+    Ok(rows)
+}

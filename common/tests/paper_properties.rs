@@ -1,0 +1,276 @@
+//! The paper's stated properties, each checked so that it can fail: kinematics (25), Property 1
+//! and 2, the regressor identities of (26), and the Lyapunov argument (12)-(19).
+
+use common::arm::{regressor, regressor_potential, ArmParams};
+use common::scenario::Scenario;
+use common::sim::{simulate, DelayModel};
+use common::{Mat2, Vec2};
+use proptest::prelude::*;
+
+fn master_arm() -> ArmParams {
+    ArmParams {
+        m1_kg: 10.0,
+        m2_kg: 7.0,
+        l1_m: 0.7,
+        l2_m: 0.5,
+        g_m_s2: 9.81,
+    }
+}
+fn slave_arm() -> ArmParams {
+    ArmParams {
+        m1_kg: 7.0,
+        m2_kg: 5.0,
+        l1_m: 0.5,
+        l2_m: 0.4,
+        g_m_s2: 5.0,
+    }
+}
+
+fn angle() -> impl Strategy<Value = f64> {
+    -std::f64::consts::PI..std::f64::consts::PI
+}
+fn rate() -> impl Strategy<Value = f64> {
+    -3.0..3.0f64
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    /// (25) is the derivative of the forward kinematics.
+    #[test]
+    fn jacobian_is_the_derivative_of_forward_kinematics(q1 in angle(), q2 in angle()) {
+        for arm in [master_arm(), slave_arm()] {
+            let k = arm.kinematics();
+            let q = Vec2::new(q1, q2);
+            let h = 1e-6;
+            let mut fd = Mat2::zeros();
+            for j in 0..2 {
+                let mut dq = Vec2::zeros();
+                dq[j] = h;
+                let col = (k.forward(q + dq) - k.forward(q - dq)) / (2.0 * h);
+                fd.set_column(j, &col);
+            }
+            prop_assert!((fd - k.jacobian(q)).norm() < 1e-8, "J = {}, fd = {}", k.jacobian(q), fd);
+        }
+    }
+
+    /// Property 1 in joint space: M(q) is symmetric positive definite.
+    #[test]
+    fn mass_matrix_is_symmetric_positive_definite(q1 in angle(), q2 in angle()) {
+        for arm in [master_arm(), slave_arm()] {
+            let m = arm.mass_matrix(Vec2::new(q1, q2));
+            prop_assert_eq!(m[(0, 1)], m[(1, 0)]);
+            prop_assert!(m[(0, 0)] > 0.0);
+            prop_assert!(m.determinant() > 0.0);
+        }
+    }
+
+    /// Property 2 in joint space: z^T (M' - 2C) z = 0 with M' the time derivative along q'.
+    #[test]
+    fn mdot_minus_two_c_is_skew(q1 in angle(), q2 in angle(), qd1 in rate(), qd2 in rate(),
+                               z1 in -1.0..1.0f64, z2 in -1.0..1.0f64) {
+        let arm = slave_arm();
+        let (q, qd, z) = (Vec2::new(q1, q2), Vec2::new(qd1, qd2), Vec2::new(z1, z2));
+        let h = 1e-6;
+        let mdot = (arm.mass_matrix(q + qd * h) - arm.mass_matrix(q - qd * h)) / (2.0 * h);
+        let s = mdot - 2.0 * arm.coriolis(q, qd);
+        prop_assert!(z.dot(&(s * z)).abs() < 1e-7, "z^T S z = {}", z.dot(&(s * z)));
+    }
+
+    /// (26): R a = G, and against the literal task-space form away from singularities:
+    /// J^T Y = R and Y^T x' = R^T q' with Y = J^{-T} R.
+    #[test]
+    fn regressor_identities(q1 in angle(), q2 in 0.2..2.9f64, qd1 in rate(), qd2 in rate()) {
+        let arm = slave_arm();
+        let q = Vec2::new(q1, q2);
+        let qd = Vec2::new(qd1, qd2);
+        let r = regressor(q);
+        prop_assert!((r * arm.gravity_params() - arm.gravity(q)).norm() < 1e-12);
+        let j = arm.kinematics().jacobian(q);
+        let y = j.transpose().try_inverse().unwrap() * r;
+        prop_assert!((j.transpose() * y - r).norm() < 1e-9);
+        let xd = j * qd;
+        prop_assert!((y.transpose() * xd - r.transpose() * qd).norm() < 1e-9);
+    }
+}
+
+fn paper_with(sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml_str(common::scenario::PAPER_TOML, &sets).unwrap()
+}
+
+/// Lyapunov function V = V1 + V2 of (12)-(13) without operator and environment terms.
+fn lyapunov(sc: &Scenario, row_state: (&common::side::SideState, &common::side::SideState)) -> f64 {
+    let (sm, ss) = row_state;
+    let km = sc.master.controller.k;
+    let ks = sc.slave.controller.k;
+    let (am, as_) = (&sc.master.arm, &sc.slave.arm);
+    let pm = common::plant::JointState {
+        q_rad: sm.q_rad(),
+        qd_rad_s: sm.qd_rad_s(),
+    };
+    let ps = common::plant::JointState {
+        q_rad: ss.q_rad(),
+        qd_rad_s: ss.qd_rad_s(),
+    };
+    let xm = am.kinematics().forward(sm.q_rad());
+    let xs = as_.kinematics().forward(ss.q_rad());
+    let v1 = am.kinetic_energy(&pm)
+        + km / ks * as_.kinetic_energy(&ps)
+        + km / 2.0 * (xm - xs).norm_squared();
+    let gm = Vec2::new(0.1, 0.1);
+    let gs = Vec2::new(0.1, 0.1);
+    let tm = sm.a_hat() - am.gravity_params();
+    let ts = ss.a_hat() - as_.gravity_params();
+    let v2 =
+        0.5 * tm.component_div(&gm).dot(&tm) + km / (2.0 * ks) * ts.component_div(&gs).dot(&ts);
+    v1 + v2
+}
+
+/// With no delay and no operator force, V never increases under the paper's law (19).
+/// Both halves adapt (the paper's law on both sides), both start away from equilibrium.
+#[test]
+fn lyapunov_function_never_increases_without_delay_and_input() {
+    let sc = paper_with(&[
+        "delay.master_to_slave={kind=\"constant\", delay_s=0.0}",
+        "delay.slave_to_master={kind=\"constant\", delay_s=0.0}",
+        "operator={kind=\"none\"}",
+        "master.controller.gravity=\"adaptive\"",
+        "slave.controller.gravity=\"adaptive\"",
+        "run.duration_s=5.0",
+    ]);
+    let master = sc.arm_side(common::Side::Master);
+    let slave = sc.arm_side(common::Side::Slave);
+    let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
+    let (km, ks) = (
+        sc.master.controller.kinematics,
+        sc.slave.controller.kinematics,
+    );
+    let mut v_prev = lyapunov(&sc, (&sm, &ss));
+    let v0 = v_prev;
+    let mut rises = 0.0f64;
+    // Zero delay: each side sees the other's current position at every stage. Integrate the
+    // coupled system with the simulator's continuous model, checked step by step here with a
+    // hand-rolled coupled RK4 so that V can be evaluated at every step.
+    for i in 0..sc.steps {
+        let t = sc.t_s(i);
+        let y: nalgebra::SVector<f64, 12> =
+            nalgebra::SVector::from_iterator(sm.0.iter().chain(ss.0.iter()).copied());
+        let y = common::rk4::step(
+            |ts, y: &nalgebra::SVector<f64, 12>| {
+                let ym = y.fixed_rows::<6>(0).into_owned();
+                let ys = y.fixed_rows::<6>(6).into_owned();
+                let xm = km.forward(Vec2::new(ym[0], ym[1]));
+                let xs = ks.forward(Vec2::new(ys[0], ys[1]));
+                nalgebra::SVector::from_iterator(
+                    master
+                        .derivative(ts, &ym, xs)
+                        .iter()
+                        .chain(slave.derivative(ts, &ys, xm).iter())
+                        .copied(),
+                )
+            },
+            t,
+            &y,
+            sc.dt_s,
+        );
+        sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
+        ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
+        let v = lyapunov(&sc, (&sm, &ss));
+        rises = rises.max(v - v_prev);
+        v_prev = v;
+    }
+    // RK4's local error is O(dt^5): allow rises at round-off scale only.
+    assert!(rises < 1e-9 * v0, "V rose by {rises} (V0 = {v0})");
+    // V is dominated by the estimate error term V2; the damping must still dissipate energy.
+    assert!(v_prev < v0 - 1.0, "V should dissipate: {v0} -> {v_prev}");
+
+    // The simulator's continuous model, with zero delay, must agree with the hand-rolled loop.
+    let out = simulate(&sc, DelayModel::Continuous).unwrap();
+    let last = out.rows.last().unwrap();
+    let xs = ks.forward(ss.q_rad());
+    assert!((last.x_s - xs).norm() < 1e-12, "{} vs {}", last.x_s, xs);
+}
+
+/// With delays, V is not monotone, but the paper's law still integrates exactly:
+/// a_hat(t) = a_hat(0) - Gamma (phi(q(t)) - phi(q(0))).
+#[test]
+fn paper_law_integrates_to_the_regressor_potential() {
+    let sc = paper_with(&[
+        "slave.controller.a_hat0=[1.0, -2.0]",
+        "slave.controller.gamma=[0.3, 0.7]",
+    ]);
+    let slave = sc.arm_side(common::Side::Slave);
+    let mut s = sc.slave.initial_state();
+    let q0 = s.q_rad();
+    let gamma = Vec2::new(0.3, 0.7);
+    let mut worst = 0.0f64;
+    for i in 0..sc.steps {
+        let t = sc.t_s(i);
+        // Any remote input will do: the identity does not depend on it.
+        let remote = Vec2::new(0.6 + 0.1 * t.sin(), 0.3);
+        s = slave.step(t, &s, sc.dt_s, |_| remote);
+        let expect = Vec2::new(1.0, -2.0)
+            - gamma.component_mul(&(regressor_potential(s.q_rad()) - regressor_potential(q0)));
+        worst = worst.max((s.a_hat() - expect).norm());
+    }
+    assert!(worst < 1e-9, "identity violated by {worst}");
+}
+
+/// Determinism contract: the same scenario gives the same numbers, bit for bit.
+#[test]
+fn two_runs_are_bit_identical() {
+    let sc = Scenario::paper();
+    for model in [DelayModel::Continuous, DelayModel::Sampled] {
+        let a = simulate(&sc, model).unwrap();
+        let b = simulate(&sc, model).unwrap();
+        assert_eq!(a.rows, b.rows);
+    }
+}
+
+/// The two delay models describe the same system: with constant delays, the sampled model
+/// (zero-order hold of samples on the step grid) converges to the continuous one at first
+/// order in dt. (With the paper's time-varying delays they differ by more, and not by less as
+/// dt shrinks: the continuous model reads `x(t - T(t))`, indexed by the receive time as in the
+/// paper, the sampled model delivers at `t_send + T(t_send)`, indexed by the send time as a
+/// network does.)
+#[test]
+fn sampled_model_converges_to_the_continuous_one_with_constant_delays() {
+    let deviation = |dt: &str, log_every: u32| {
+        let sc = paper_with(&[
+            "delay.master_to_slave={kind=\"constant\", delay_s=0.4}",
+            "delay.slave_to_master={kind=\"constant\", delay_s=1.2}",
+            &format!("run.dt_s={dt}"),
+            &format!("run.log_every={log_every}"),
+        ]);
+        let a = simulate(&sc, DelayModel::Continuous).unwrap();
+        let b = simulate(&sc, DelayModel::Sampled).unwrap();
+        common::metrics::max_deviation_m(
+            a.rows.iter().map(|r| (r.x_m, r.x_s)),
+            b.rows.iter().map(|r| (r.x_m, r.x_s)),
+        )
+    };
+    let coarse = deviation("0.001", 10);
+    let fine = deviation("0.0005", 20);
+    assert!(coarse < 5e-4, "max deviation {coarse} m at dt = 1 ms");
+    assert!(
+        fine < 0.6 * coarse,
+        "first-order convergence: {coarse} m -> {fine} m"
+    );
+}
+
+/// The simulation stays finite through the slave's singular pose (q2 = 0), which the paper's
+/// start forces, because nothing in the control path divides by det J.
+#[test]
+fn slave_passes_through_the_singularity_and_stays_finite() {
+    let sc = Scenario::paper();
+    let out = simulate(&sc, DelayModel::Continuous).unwrap();
+    let ks = sc.slave.controller.kinematics;
+    let reach = ks.l1_m + ks.l2_m;
+    let max_r = out.rows.iter().map(|r| r.x_s.norm()).fold(0.0, f64::max);
+    assert!(
+        max_r > reach - 1e-3,
+        "the slave should be pulled to full stretch, max |x_s| = {max_r}"
+    );
+    assert!(out.rows.iter().all(|r| r.x_s.iter().all(|v| v.is_finite())));
+}

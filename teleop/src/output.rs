@@ -1,0 +1,106 @@
+//! Run folders: `scenario.toml`, `trajectory.csv`, `summary.json`. The summary is written last
+//! and atomically (temporary file, then rename), so a folder with a summary is complete.
+
+use anyhow::{Context, Result};
+use common::metrics::RunMetrics;
+use net::scenario_args::LoadedScenario;
+use serde::Serialize;
+use std::path::Path;
+
+/// Where a run came from: enough to repeat it from its own folder.
+#[derive(Debug, Clone, Serialize)]
+pub struct Provenance {
+    /// `teleop <version>`.
+    pub program: String,
+    /// SHA-256 of the resolved `scenario.toml`.
+    pub scenario_sha256: String,
+    /// The scenario's source (a path or `built-in paper`).
+    pub scenario_source: String,
+    /// The command line, as given.
+    pub command_line: Vec<String>,
+}
+
+impl Provenance {
+    /// Provenance of this process's run of `loaded`.
+    pub fn of(loaded: &LoadedScenario) -> Self {
+        Provenance {
+            program: format!("teleop {}", env!("CARGO_PKG_VERSION")),
+            scenario_sha256: loaded.sha256_hex.clone(),
+            scenario_source: loaded.source.clone(),
+            command_line: std::env::args().collect(),
+        }
+    }
+}
+
+/// The summary of an offline run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `sim`.
+    pub kind: &'static str,
+    /// `continuous` or `sampled`.
+    pub delay_model: &'static str,
+    /// The slave's gravity mode.
+    pub slave_gravity: &'static str,
+    /// The master's gravity mode.
+    pub master_gravity: &'static str,
+    /// The run finished.
+    pub completed: bool,
+    /// The figures.
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
+    /// Wall-clock time of the simulation itself (not of writing files), s.
+    pub wall_time_s: f64,
+    /// Where it came from.
+    pub provenance: Provenance,
+}
+
+/// Write `value` as pretty JSON to `path` atomically.
+pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(&tmp, text + "\n").with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+    Ok(())
+}
+
+/// Create the run folder (and its parents) and write the resolved scenario into it.
+pub fn prepare_dir(dir: &Path, loaded: &LoadedScenario) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    // A summary left from an earlier run in the same folder would look valid: remove it first.
+    let old = dir.join("summary.json");
+    if old.exists() {
+        std::fs::remove_file(&old).with_context(|| format!("removing {}", old.display()))?;
+    }
+    std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)
+        .with_context(|| format!("writing {}", dir.join("scenario.toml").display()))?;
+    Ok(())
+}
+
+/// A short human summary of a run's figures.
+pub fn print_metrics(m: &RunMetrics) {
+    let t = &m.tracking;
+    let d = &m.delayed_tracking;
+    let c = &m.stability_condition;
+    println!(
+        "  tracking |x_m - x_s|          rms {:.4} m  max {:.4} m  last 5 s: rms {:.4} m  max {:.4} m  final [{:+.4}, {:+.4}] m",
+        t.rms_m, t.max_m, t.rms_last5s_m, t.max_last5s_m, t.final_m[0], t.final_m[1]
+    );
+    println!(
+        "  delayed  |x_m - x_s(t - Ts)|  rms {:.4} m  max {:.4} m  last 5 s: rms {:.4} m  max {:.4} m",
+        d.rms_m, d.max_m, d.rms_last5s_m, d.max_last5s_m
+    );
+    println!(
+        "  condition (11): 2 Bm Bs = {:.1} {} Km Ks (Tm_bar^2 + Ts_bar^2) = {:.1}: {}",
+        c.lhs,
+        if c.holds { ">" } else { "<=" },
+        c.rhs,
+        if c.holds { "holds" } else { "does NOT hold" }
+    );
+    let e = &m.estimates;
+    println!(
+        "  slave a_hat final [{:.3}, {:.3}] N m, true a [{:.3}, {:.3}] N m",
+        e.slave_a_hat_final[0], e.slave_a_hat_final[1], e.slave_a_true[0], e.slave_a_true[1]
+    );
+}

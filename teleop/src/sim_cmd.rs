@@ -1,0 +1,94 @@
+//! `teleop sim`: one offline run.
+
+use crate::output::{self, Provenance, SimSummary};
+use crate::trajectory;
+use anyhow::Result;
+use common::sim::{simulate, DelayModel};
+use net::exit::BadInput;
+use net::scenario_args::ScenarioArgs;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `teleop sim`.
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Delay semantics: `continuous` (interpolated history, the paper's model) or `sampled`
+    /// (zero-order hold of delivered samples, the network's model).
+    #[arg(long, value_enum, default_value_t = DelayModelArg::Continuous)]
+    pub delay_model: DelayModelArg,
+    /// Output folder. Default: `runs/sim-<scenario name>`.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Log a row every N steps (overrides `run.log_every`; default: every 10 ms).
+    #[arg(long, value_name = "N")]
+    pub log_every: Option<u32>,
+}
+
+/// `--delay-model` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DelayModelArg {
+    /// Interpolated history read at each RK4 stage.
+    Continuous,
+    /// Zero-order hold of the latest delivered sample.
+    Sampled,
+}
+
+impl From<DelayModelArg> for DelayModel {
+    fn from(a: DelayModelArg) -> Self {
+        match a {
+            DelayModelArg::Continuous => DelayModel::Continuous,
+            DelayModelArg::Sampled => DelayModel::Sampled,
+        }
+    }
+}
+
+pub fn run(args: SimArgs) -> Result<()> {
+    let mut scenario_args = args.scenario.clone();
+    if let Some(n) = args.log_every {
+        if n == 0 {
+            return Err(BadInput("--log-every: must be >= 1, got 0".into()).into());
+        }
+        scenario_args.set.push(format!("run.log_every={n}"));
+    }
+    let loaded = scenario_args.load()?;
+    let sc = &loaded.scenario;
+    let model = DelayModel::from(args.delay_model);
+    let dir = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", sc.name)));
+
+    let started = Instant::now();
+    let out = simulate(sc, model)?;
+    let wall_time_s = started.elapsed().as_secs_f64();
+
+    output::prepare_dir(&dir, &loaded)?;
+    trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
+    let summary = SimSummary {
+        scenario: sc.name.clone(),
+        kind: "sim",
+        delay_model: model.name(),
+        slave_gravity: sc.slave.gravity_mode.name(),
+        master_gravity: sc.master.gravity_mode.name(),
+        completed: true,
+        metrics: out.metrics,
+        wall_time_s,
+        provenance: Provenance::of(&loaded),
+    };
+    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+
+    println!(
+        "{} (slave gravity {}, g = {} m/s^2, {} delays): {} s in {} steps, computed in {:.1} ms",
+        sc.name,
+        sc.slave.gravity_mode.name(),
+        sc.slave.arm.g_m_s2,
+        model.name(),
+        sc.duration_s,
+        sc.steps,
+        wall_time_s * 1e3
+    );
+    output::print_metrics(&out.metrics);
+    println!("  wrote {}", dir.display());
+    Ok(())
+}
