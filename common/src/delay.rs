@@ -202,3 +202,14 @@ mod line_tests {
         assert_eq!(l.next_due_s(), Some(2.0));
     }
 }
+
+impl<T> DelayLine<T> {
+    /// The waiting items, in no particular order.
+    pub fn iter(&self) -> impl Iterator<Item = &T> {
+        self.heap.iter().map(|p| &p.item)
+    }
+    /// The earliest item, without taking it.
+    pub fn peek(&self) -> Option<&T> {
+        self.heap.peek().map(|p| &p.item)
+    }
+}

@@ -3,6 +3,7 @@
 //! No physics here: that is `common`'s.
 
 mod output;
+mod run_cmd;
 mod sim_cmd;
 mod trajectory;
 
@@ -21,12 +22,37 @@ struct Cli {
 enum Command {
     /// Run a scenario offline (both arms in one process), write trajectory.csv and summary.json.
     Sim(sim_cmd::SimArgs),
+    /// Run a scenario in real time as three processes (master, slave, channel emulator) over
+    /// Zenoh on loopback, then write the merged logs, timing and channel figures.
+    Run(run_cmd::RunArgs),
+    /// The master program (what `teleop run` starts; also the `master` binary).
+    #[command(hide = true)]
+    Master(net::node::NodeArgs),
+    /// The slave program (what `teleop run` starts; also the `slave` binary).
+    #[command(hide = true)]
+    Slave(net::node::NodeArgs),
+    /// The channel emulator (what `teleop run` starts; also the `channel-emulator` binary).
+    #[command(hide = true, name = "channel-emulator")]
+    ChannelEmulator(net::node::NodeArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(args),
+        Command::Run(args) => run_cmd::run(args),
+        Command::Master(args) => {
+            net::node::init_logging();
+            master::run(args)
+        }
+        Command::Slave(args) => {
+            net::node::init_logging();
+            slave::run(args)
+        }
+        Command::ChannelEmulator(args) => {
+            net::node::init_logging();
+            channel_emulator::run(args)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

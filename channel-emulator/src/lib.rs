@@ -1,0 +1,429 @@
+//! The channel emulator: the relay between master and slave that applies the asymmetric,
+//! time-varying delays as samples pass. It subscribes to both arms' state topics and republishes
+//! each sample, byte for byte, on the matching `.../delayed` topic at `t_send + T(t_send)`
+//! (`Tm` for master to slave, `Ts` for slave to master), with optional loss, jitter and
+//! reordering from the scenario's `[channel]` table.
+//!
+//! Scheduling: arriving samples go into one min-heap on due time ([`common::delay::DelayLine`],
+//! the same queue the offline sampled model uses). One thread waits on a condition variable
+//! until shortly before the earliest due time (woken early when a sample arrives), then sleeps
+//! the rest through the clock seam with 1 us timer slack and a short spin, and publishes
+//! express (unbatched). No busy loop: the arms need the other core.
+//!
+//! It also runs the coordinated start (see `net::start`) and stops when both arms are gone.
+
+pub mod policy;
+
+use anyhow::{Context, Result};
+use common::delay::DelayLine;
+use common::Side;
+use net::clock::{Clock, SystemClock};
+use net::node::{NodeArgs, StopFlag};
+use net::session::{self, Keys, DEFAULT_ENDPOINT};
+use net::start::{self, ArmPresence, ANNOUNCE_PERIOD_MS};
+use net::stats::{spread, Spread};
+use net::wire::{decode, StartMsg, StateMsg};
+use policy::{Direction, Fate};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
+
+/// How long before a due time the scheduler stops waiting on the condition variable and hands
+/// over to the clock's precise sleep, ns.
+const HANDOVER_NS: u64 = 300_000;
+
+/// One `channel.csv` row: what happened to one sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ChannelRecord {
+    /// `master_to_slave` or `slave_to_master`.
+    pub direction: &'static str,
+    /// The sender's sequence number.
+    pub seq: u64,
+    /// Simulation time of sending, s.
+    pub t_send_s: f64,
+    /// `T(t_send)`, s.
+    pub nominal_delay_s: f64,
+    /// `epoch + t_send + T(t_send)` (+ jitter), ns since the Unix epoch (0 if dropped).
+    pub due_unix_ns: u64,
+    /// When it was republished, ns since the Unix epoch (0 if dropped).
+    pub published_unix_ns: u64,
+    /// `published - due`, us.
+    pub error_us: f64,
+    /// 1 if the channel dropped it.
+    pub dropped: u8,
+}
+
+/// Per-direction figures of `channel.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DirectionReport {
+    /// Samples received from the sender.
+    pub samples: u64,
+    /// Samples still waiting in the delay line when the run ended (due after the end).
+    pub pending_at_end: u64,
+    /// Samples the channel dropped on purpose (loss probability).
+    pub dropped: u64,
+    /// Samples republished.
+    pub published: u64,
+    /// Publication time minus due time, us.
+    pub error_us: Spread,
+}
+
+/// `channel.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ChannelReport {
+    /// The run ended normally (both arms finished).
+    pub completed: bool,
+    /// Why not, if not.
+    pub reason: Option<String>,
+    /// t = 0, ns since the Unix epoch.
+    pub epoch_unix_ns: u64,
+    /// Master to slave (`Tm`).
+    pub master_to_slave: DirectionReport,
+    /// Slave to master (`Ts`).
+    pub slave_to_master: DirectionReport,
+    /// Payloads refused on the raw state topics, by reason.
+    pub rejected: BTreeMap<String, u64>,
+    /// CPU time used by the emulator process, s (user + system).
+    pub cpu_time_s: f64,
+}
+
+fn direction_name(from: Side) -> &'static str {
+    match from {
+        Side::Master => "master_to_slave",
+        Side::Slave => "slave_to_master",
+    }
+}
+
+struct Queued {
+    from: Side,
+    seq: u64,
+    t_send_s: f64,
+    nominal_delay_s: f64,
+    due_unix_ns: u64,
+    payload: Vec<u8>,
+}
+
+struct State {
+    line: DelayLine<Queued>,
+    directions: [Direction; 2],
+    records: Vec<ChannelRecord>,
+    received: [u64; 2],
+    rejected: BTreeMap<&'static str, u64>,
+}
+
+struct Shared {
+    state: Mutex<State>,
+    wake: Condvar,
+}
+
+fn index(side: Side) -> usize {
+    match side {
+        Side::Master => 0,
+        Side::Slave => 1,
+    }
+}
+
+impl Shared {
+    /// A raw sample arrived from `from`.
+    fn arrive(&self, from: Side, payload: &[u8], session: &str, epoch_unix_ns: u64) {
+        let Ok(mut st) = self.state.lock() else {
+            return;
+        };
+        let msg: StateMsg = match decode(payload) {
+            Ok(m) => m,
+            Err(e) => {
+                *st.rejected.entry(e.reason()).or_default() += 1;
+                return;
+            }
+        };
+        if msg.session != session {
+            *st.rejected.entry("session").or_default() += 1;
+            return;
+        }
+        st.received[index(from)] += 1;
+        let fate = st.directions[index(from)].fate(msg.t_send_s);
+        match fate {
+            Fate::Drop { nominal_delay_s } => st.records.push(ChannelRecord {
+                direction: direction_name(from),
+                seq: msg.seq,
+                t_send_s: msg.t_send_s,
+                nominal_delay_s,
+                due_unix_ns: 0,
+                published_unix_ns: 0,
+                error_us: 0.0,
+                dropped: 1,
+            }),
+            Fate::Deliver {
+                nominal_delay_s,
+                due_s,
+            } => {
+                let due_unix_ns = epoch_unix_ns + (due_s * 1e9).round() as u64;
+                st.line.push(
+                    due_s,
+                    msg.seq,
+                    Queued {
+                        from,
+                        seq: msg.seq,
+                        t_send_s: msg.t_send_s,
+                        nominal_delay_s,
+                        due_unix_ns,
+                        payload: payload.to_vec(),
+                    },
+                );
+                drop(st);
+                self.wake.notify_one();
+            }
+        }
+    }
+}
+
+/// Run the emulator until both arms are gone (or a signal, or the safety deadline).
+pub fn run(args: NodeArgs) -> Result<()> {
+    let loaded = args.scenario.load()?;
+    let sc = loaded.scenario.clone();
+    let keys = Keys::new(&args.session)?;
+    let stop = StopFlag::install()?;
+    let clock = Arc::new(SystemClock::new(args.sleep));
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let session = session::open(args.zenoh.config(&[], &[DEFAULT_ENDPOINT])?)?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive("channel"))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring liveliness: {e}"))?;
+
+    let delayed_pub = |side: Side| {
+        session
+            .declare_publisher(keys.delayed(side))
+            .express(true)
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.delayed(side)))
+    };
+    let publishers = [delayed_pub(Side::Master)?, delayed_pub(Side::Slave)?];
+    let start_pub = session
+        .declare_publisher(keys.start())
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.start()))?;
+
+    let mut presence = ArmPresence::watch(&session, &keys)?;
+    let epoch = start::emulator_wait_for_arms(
+        &mut presence,
+        clock.as_ref(),
+        Duration::from_secs_f64(args.start_timeout_s),
+        &stop,
+    )?;
+    let start_msg = StartMsg {
+        session: args.session.clone(),
+        epoch_unix_ns: epoch,
+        scenario_sha256: loaded.fingerprint_bytes(),
+    };
+    start::announce(&start_pub, &start_msg)?;
+    tracing::info!("channel-emulator: both arms present; t = 0 at unix {epoch} ns");
+
+    let shared = Arc::new(Shared {
+        state: Mutex::new(State {
+            line: DelayLine::new(),
+            directions: [
+                Direction::new(sc.tm.clone(), sc.channel, 1),
+                Direction::new(sc.ts.clone(), sc.channel, 2),
+            ],
+            records: Vec::with_capacity(2 * sc.steps as usize + 16),
+            received: [0, 0],
+            rejected: BTreeMap::new(),
+        }),
+        wake: Condvar::new(),
+    });
+    let subscribe = |from: Side| {
+        let shared = shared.clone();
+        let name = args.session.clone();
+        session
+            .declare_subscriber(keys.state(from))
+            .callback(move |sample| {
+                shared.arrive(from, &sample.payload().to_bytes(), &name, epoch);
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.state(from)))
+    };
+    let _subs = [subscribe(Side::Master)?, subscribe(Side::Slave)?];
+
+    // Announcer and presence watcher: a thread that repeats the start and notices when the
+    // arms are gone. It flags `finished` for the scheduler.
+    let finished = StopFlag::never();
+    let safety_deadline = Instant::now()
+        + Duration::from_nanos(start::START_MARGIN_NS)
+        + Duration::from_secs_f64(
+            sc.duration_s
+                + sc.tm.upper_bound_s()
+                + sc.ts.upper_bound_s()
+                + sc.channel.jitter_s
+                + 10.0,
+        );
+    let watcher = {
+        let finished = finished.clone();
+        let stop = stop.clone();
+        std::thread::spawn(move || -> Option<String> {
+            let mut last_announce = Instant::now();
+            loop {
+                for who in presence.poll(Duration::from_millis(20)) {
+                    tracing::info!("channel-emulator: {who} is gone");
+                }
+                if !presence.is_alive("master") && !presence.is_alive("slave") {
+                    finished.raise();
+                    return None;
+                }
+                if stop.raised() {
+                    finished.raise();
+                    return Some("stopped by a signal".into());
+                }
+                if Instant::now() >= safety_deadline {
+                    finished.raise();
+                    return Some("the arms did not finish in time".into());
+                }
+                if last_announce.elapsed() >= Duration::from_millis(ANNOUNCE_PERIOD_MS) {
+                    let _ = start::announce(&start_pub, &start_msg);
+                    last_announce = Instant::now();
+                }
+            }
+        })
+    };
+
+    schedule(&shared, &publishers, clock.as_ref(), &finished);
+    let reason = watcher
+        .join()
+        .unwrap_or(Some("the watcher thread panicked".into()));
+
+    let st = shared.state.lock().expect("state lock");
+    let report = report(&st, epoch, reason.clone());
+    write_records(&args.out.join("channel.csv"), &st.records)?;
+    net::arm_node::write_report(&args.out.join("channel.json"), &report)?;
+    tracing::info!(
+        "channel-emulator: master->slave {} samples, error p50 {:.1} us p99 {:.1} us; slave->master {} samples, error p50 {:.1} us p99 {:.1} us; rejected {:?}",
+        report.master_to_slave.samples,
+        report.master_to_slave.error_us.p50,
+        report.master_to_slave.error_us.p99,
+        report.slave_to_master.samples,
+        report.slave_to_master.error_us.p50,
+        report.slave_to_master.error_us.p99,
+        report.rejected
+    );
+    if let Some(r) = reason {
+        anyhow::bail!("channel-emulator: {r}");
+    }
+    Ok(())
+}
+
+/// The scheduler loop: publish each queued sample at its due time.
+fn schedule(
+    shared: &Shared,
+    publishers: &[zenoh::pubsub::Publisher<'_>; 2],
+    clock: &dyn Clock,
+    finished: &StopFlag,
+) {
+    clock.prepare_thread();
+    let mut st = shared.state.lock().expect("state lock");
+    loop {
+        if finished.raised() {
+            return;
+        }
+        // The line orders by due time in seconds; each item carries its wall-clock due instant.
+        let Some(due_ns) = st.line.peek().map(|q| q.due_unix_ns) else {
+            st = shared
+                .wake
+                .wait_timeout(st, Duration::from_millis(20))
+                .expect("state lock")
+                .0;
+            continue;
+        };
+        let now = clock.now_unix_ns();
+        if now + HANDOVER_NS < due_ns {
+            let wait = Duration::from_nanos(due_ns - now - HANDOVER_NS);
+            st = shared.wake.wait_timeout(st, wait).expect("state lock").0;
+            continue;
+        }
+        let (_, _, item) = st.line.pop_due(f64::INFINITY).expect("non-empty");
+        drop(st);
+        clock.sleep_until(item.due_unix_ns);
+        let res = publishers[index(item.from)].put(item.payload).wait();
+        let published = clock.now_unix_ns();
+        st = shared.state.lock().expect("state lock");
+        if let Err(e) = res {
+            tracing::warn!("channel-emulator: publishing failed: {e}");
+        }
+        st.records.push(ChannelRecord {
+            direction: direction_name(item.from),
+            seq: item.seq,
+            t_send_s: item.t_send_s,
+            nominal_delay_s: item.nominal_delay_s,
+            due_unix_ns: item.due_unix_ns,
+            published_unix_ns: published,
+            error_us: (published as f64 - item.due_unix_ns as f64) * 1e-3,
+            dropped: 0,
+        });
+    }
+}
+
+fn report(st: &State, epoch: u64, reason: Option<String>) -> ChannelReport {
+    let dir = |from: Side| {
+        let name = direction_name(from);
+        let rows: Vec<&ChannelRecord> = st.records.iter().filter(|r| r.direction == name).collect();
+        let mut err: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.dropped == 0)
+            .map(|r| r.error_us)
+            .collect();
+        DirectionReport {
+            samples: st.received[index(from)],
+            pending_at_end: st.line.iter().filter(|q| q.from == from).count() as u64,
+            dropped: rows.iter().filter(|r| r.dropped == 1).count() as u64,
+            published: err.len() as u64,
+            error_us: spread(&mut err),
+        }
+    };
+    ChannelReport {
+        completed: reason.is_none(),
+        reason,
+        epoch_unix_ns: epoch,
+        master_to_slave: dir(Side::Master),
+        slave_to_master: dir(Side::Slave),
+        rejected: st
+            .rejected
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect(),
+        cpu_time_s: cpu_time_s(),
+    }
+}
+
+/// CPU time of this process so far (user + system), s.
+pub fn cpu_time_s() -> f64 {
+    // SAFETY: getrusage fills the struct we pass and nothing else.
+    unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) != 0 {
+            return 0.0;
+        }
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        tv(ru.ru_utime) + tv(ru.ru_stime)
+    }
+}
+
+/// Write `channel.csv`, sorted by direction then sequence number.
+pub fn write_records(path: &Path, records: &[ChannelRecord]) -> Result<()> {
+    let mut sorted = records.to_vec();
+    sorted.sort_by(|a, b| a.direction.cmp(b.direction).then(a.seq.cmp(&b.seq)));
+    let mut w =
+        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+    for r in &sorted {
+        w.serialize(r)?;
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}

@@ -1,0 +1,74 @@
+//! What every real-time program shares: its flags, logging, and the stop flag set by SIGINT
+//! and SIGTERM.
+
+use crate::clock::SleepStrategy;
+use crate::scenario_args::ScenarioArgs;
+use crate::session::ZenohArgs;
+use anyhow::Result;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Flags of the master, the slave and the channel emulator.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+    /// Session name: namespaces every key expression (`teleop/<session>/...`), so several runs
+    /// can share one network.
+    #[arg(long, default_value = "default")]
+    pub session: String,
+    /// Folder for this program's logs (CSV and JSON).
+    #[arg(long, value_name = "DIR", default_value = "runs/live")]
+    pub out: PathBuf,
+    /// How long to wait for the other programs before giving up, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout_s: f64,
+    /// How the real-time loop waits for its deadlines.
+    #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
+    pub sleep: SleepStrategy,
+}
+
+/// Log to stderr; `RUST_LOG` refines (default: info for our crates, warnings for Zenoh).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(
+            "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn",
+        )
+    });
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// A flag raised by SIGINT or SIGTERM. Loops poll it and stop cleanly: complete rows, a
+/// summary that says `completed: false`.
+#[derive(Debug, Clone)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// Register the handlers.
+    pub fn install() -> Result<StopFlag> {
+        let flag = Arc::new(AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(sig, flag.clone())?;
+        }
+        Ok(StopFlag(flag))
+    }
+    /// A flag no signal raises (tests, library use).
+    pub fn never() -> StopFlag {
+        StopFlag(Arc::new(AtomicBool::new(false)))
+    }
+    /// Has a stop been asked for?
+    pub fn raised(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+    /// Ask for a stop.
+    pub fn raise(&self) {
+        self.0.store(true, Ordering::Relaxed)
+    }
+}

@@ -1,0 +1,164 @@
+//! Zenoh sessions and key expressions: the flags every program takes, the configuration they
+//! make, and the names of the topics.
+
+use crate::exit::BadInput;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+
+/// Zenoh flags, flattened into every program's arguments.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Zenoh endpoint to connect to, e.g. `tcp/127.0.0.1:7447`. Repeatable.
+    /// Default for the arms: `tcp/127.0.0.1:7447` (the channel emulator's default listener).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447`. Repeatable.
+    /// Default for the channel emulator: `tcp/127.0.0.1:7447`.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Zenoh mode.
+    #[arg(long, value_enum, default_value_t = Mode::Peer)]
+    pub mode: Mode,
+    /// A full Zenoh configuration file (JSON5); the flags above are applied on top of it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Enable multicast scouting (off by default: endpoints are explicit).
+    #[arg(long)]
+    pub multicast_scouting: bool,
+}
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Mode {
+    /// Peer-to-peer.
+    #[default]
+    Peer,
+    /// Client of a router or peer.
+    Client,
+    /// Router.
+    Router,
+}
+
+/// The default endpoint the channel emulator listens on and the arms connect to.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+impl ZenohArgs {
+    /// Build the Zenoh configuration. `default_connect` / `default_listen` apply when the
+    /// user gave neither `--connect` nor `--listen` nor a config file.
+    pub fn config(
+        &self,
+        default_connect: &[&str],
+        default_listen: &[&str],
+    ) -> Result<zenoh::Config> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| BadInput(format!("--zenoh-config {}: {e}", path.display())))?,
+            None => zenoh::Config::default(),
+        };
+        let mode = match self.mode {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        };
+        let set = |config: &mut zenoh::Config, key: &str, value: String| -> Result<()> {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| BadInput(format!("zenoh config {key} = {value}: {e}")))?;
+            Ok(())
+        };
+        set(&mut config, "mode", format!("{mode:?}"))?;
+        if self.zenoh_config.is_none() || self.multicast_scouting {
+            set(
+                &mut config,
+                "scouting/multicast/enabled",
+                self.multicast_scouting.to_string(),
+            )?;
+        }
+        let explicit =
+            !self.connect.is_empty() || !self.listen.is_empty() || self.zenoh_config.is_some();
+        let (connect, listen): (Vec<String>, Vec<String>) = if explicit {
+            (self.connect.clone(), self.listen.clone())
+        } else {
+            (
+                default_connect.iter().map(|s| s.to_string()).collect(),
+                default_listen.iter().map(|s| s.to_string()).collect(),
+            )
+        };
+        if !connect.is_empty() {
+            set(
+                &mut config,
+                "connect/endpoints",
+                serde_json::to_string(&connect)?,
+            )?;
+            // Retry quickly: programs may be started in any order.
+            set(
+                &mut config,
+                "connect/retry",
+                r#"{"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2.0}"#
+                    .into(),
+            )?;
+        }
+        if !listen.is_empty() {
+            set(
+                &mut config,
+                "listen/endpoints",
+                serde_json::to_string(&listen)?,
+            )?;
+        }
+        Ok(config)
+    }
+}
+
+/// Open a Zenoh session.
+pub fn open(config: zenoh::Config) -> Result<zenoh::Session> {
+    use zenoh::Wait;
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .context("opening the Zenoh session")
+}
+
+/// The key expressions of one session: `teleop/<session>/...`.
+#[derive(Debug, Clone)]
+pub struct Keys {
+    root: String,
+}
+
+impl Keys {
+    /// Keys of session `session` (checked: one non-empty chunk without wildcards).
+    pub fn new(session: &str) -> Result<Keys> {
+        let valid = !session.is_empty()
+            && session
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !valid {
+            return Err(BadInput(format!(
+                "--session {session:?}: use letters, digits, '-' and '_' only"
+            ))
+            .into());
+        }
+        Ok(Keys {
+            root: format!("teleop/{session}"),
+        })
+    }
+    /// Where `side` publishes its state.
+    pub fn state(&self, side: common::Side) -> String {
+        format!("{}/{}/state", self.root, side.name())
+    }
+    /// Where the emulator republishes `side`'s state after the delay.
+    pub fn delayed(&self, side: common::Side) -> String {
+        format!("{}/{}/state/delayed", self.root, side.name())
+    }
+    /// Where the emulator announces t = 0.
+    pub fn start(&self) -> String {
+        format!("{}/start", self.root)
+    }
+    /// Liveliness token of a program (`master`, `slave`, `channel`).
+    pub fn alive(&self, who: &str) -> String {
+        format!("{}/alive/{who}", self.root)
+    }
+    /// All liveliness tokens of the session.
+    pub fn alive_all(&self) -> String {
+        format!("{}/alive/*", self.root)
+    }
+}

@@ -1,0 +1,199 @@
+//! The coordinated start: the three programs agree on t = 0 before anything moves.
+//!
+//! Each arm declares a liveliness token `teleop/<session>/alive/<side>` and listens on
+//! `teleop/<session>/start`. The channel emulator waits until it sees both tokens, picks an
+//! epoch a moment ahead (so every program has time to hear it) and announces it, repeatedly,
+//! with the fingerprint of its scenario; an arm that hears another scenario refuses to run.
+//! A program started alone says what it waits for and gives up after its timeout.
+
+use crate::clock::Clock;
+use crate::node::StopFlag;
+use crate::session::Keys;
+use crate::wire::{decode, encode, StartMsg};
+use anyhow::{bail, Result};
+use common::Side;
+use std::collections::BTreeSet;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+/// How far ahead of the announcement t = 0 is placed, ns.
+pub const START_MARGIN_NS: u64 = 500_000_000;
+/// How often the announcement is repeated, ms.
+pub const ANNOUNCE_PERIOD_MS: u64 = 100;
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// An arm's side of the start: returns the epoch and the liveliness token (keep it alive for
+/// the whole run: its disappearance tells the emulator this arm is gone).
+pub fn arm_wait_for_start(
+    session: &zenoh::Session,
+    keys: &Keys,
+    session_name: &str,
+    side: Side,
+    scenario_sha256: [u8; 32],
+    timeout: Duration,
+    stop: &StopFlag,
+) -> Result<(u64, zenoh::liveliness::LivelinessToken)> {
+    let (tx, rx) = mpsc::channel::<StartMsg>();
+    let _sub = session
+        .declare_subscriber(keys.start())
+        .callback(move |sample| {
+            if let Ok(m) = decode::<StartMsg>(&sample.payload().to_bytes()) {
+                let _ = tx.send(m);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.start()))?;
+    let token = session
+        .liveliness()
+        .declare_token(keys.alive(side.name()))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring liveliness {}: {e}", keys.alive(side.name())))?;
+    tracing::info!(
+        "{side}: waiting for the channel emulator to announce t = 0 on {} (timeout {:.0} s)",
+        keys.start(),
+        timeout.as_secs_f64()
+    );
+    let deadline = Instant::now() + timeout;
+    loop {
+        if stop.raised() {
+            bail!("{side}: stopped by a signal while waiting for the start");
+        }
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(m) if m.session != session_name => continue,
+            Ok(m) if m.scenario_sha256 != scenario_sha256 => bail!(
+                "{side}: the channel emulator runs another scenario (sha256 {}) than this program (sha256 {}): start all three with the same --scenario and --set",
+                hex(&m.scenario_sha256),
+                hex(&scenario_sha256)
+            ),
+            Ok(m) => return Ok((m.epoch_unix_ns, token)),
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                if Instant::now() >= deadline {
+                    bail!(
+                        "{side}: no start announcement on {} after {:.0} s: is the channel emulator running with --session {session_name}, and can this program reach it (--connect)?",
+                        keys.start(),
+                        timeout.as_secs_f64()
+                    );
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => bail!("{side}: the start subscriber closed"),
+        }
+    }
+}
+
+/// Liveliness of the arms as the emulator sees it.
+pub struct ArmPresence {
+    rx: mpsc::Receiver<(String, bool)>,
+    alive: BTreeSet<String>,
+    seen: BTreeSet<String>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl ArmPresence {
+    /// Watch `teleop/<session>/alive/*` (with history: tokens declared before us count).
+    pub fn watch(session: &zenoh::Session, keys: &Keys) -> Result<ArmPresence> {
+        let (tx, rx) = mpsc::channel();
+        let sub = session
+            .liveliness()
+            .declare_subscriber(keys.alive_all())
+            .history(true)
+            .callback(move |sample| {
+                let who = sample
+                    .key_expr()
+                    .as_str()
+                    .rsplit('/')
+                    .next()
+                    .unwrap_or_default()
+                    .to_string();
+                let _ = tx.send((who, sample.kind() == SampleKind::Put));
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("watching liveliness {}: {e}", keys.alive_all()))?;
+        Ok(ArmPresence {
+            rx,
+            alive: BTreeSet::new(),
+            seen: BTreeSet::new(),
+            _sub: sub,
+        })
+    }
+
+    /// Take pending liveliness changes; returns the arms that disappeared.
+    pub fn poll(&mut self, wait: Duration) -> Vec<String> {
+        let mut gone = Vec::new();
+        let mut first = true;
+        loop {
+            let next = if first {
+                self.rx.recv_timeout(wait).ok()
+            } else {
+                self.rx.try_recv().ok()
+            };
+            first = false;
+            let Some((who, up)) = next else { break };
+            if up {
+                self.seen.insert(who.clone());
+                self.alive.insert(who);
+            } else if self.alive.remove(&who) {
+                gone.push(who);
+            }
+        }
+        gone
+    }
+
+    /// Is this arm's token present?
+    pub fn is_alive(&self, who: &str) -> bool {
+        self.alive.contains(who)
+    }
+
+    /// Has this arm ever been seen?
+    pub fn was_seen(&self, who: &str) -> bool {
+        self.seen.contains(who)
+    }
+}
+
+/// The emulator's side: wait for both arms, then return the epoch. The caller keeps
+/// announcing it with [`announce`].
+pub fn emulator_wait_for_arms(
+    presence: &mut ArmPresence,
+    clock: &dyn Clock,
+    timeout: Duration,
+    stop: &StopFlag,
+) -> Result<u64> {
+    let deadline = Instant::now() + timeout;
+    let mut said = String::new();
+    loop {
+        presence.poll(Duration::from_millis(50));
+        let missing: Vec<&str> = ["master", "slave"]
+            .into_iter()
+            .filter(|w| !presence.is_alive(w))
+            .collect();
+        if missing.is_empty() {
+            return Ok(clock.now_unix_ns() + START_MARGIN_NS);
+        }
+        let msg = format!("waiting for {}", missing.join(" and "));
+        if msg != said {
+            tracing::info!("channel-emulator: {msg}");
+            said = msg;
+        }
+        if stop.raised() {
+            bail!("channel-emulator: stopped by a signal while {said}");
+        }
+        if Instant::now() >= deadline {
+            bail!(
+                "channel-emulator: gave up after {:.0} s {said}: are they running with the same --session and connected to this emulator?",
+                timeout.as_secs_f64()
+            );
+        }
+    }
+}
+
+/// Publish the start announcement once.
+pub fn announce(publisher: &zenoh::pubsub::Publisher<'_>, msg: &StartMsg) -> Result<()> {
+    publisher
+        .put(encode(msg))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("announcing the start: {e}"))
+}

@@ -1,0 +1,465 @@
+//! `teleop run`: the distributed real-time run. Starts the master, the slave and the channel
+//! emulator as three child processes (this same executable, hidden subcommands) on loopback
+//! with a fresh session name and a free port, supervises them, then merges their logs into a
+//! run folder with the same contract as `teleop sim`, plus timing, channel figures and a
+//! comparison against the offline sampled-delay run of the same scenario.
+
+use crate::output::{self, Provenance};
+use crate::trajectory;
+use anyhow::{bail, Context, Result};
+use channel_emulator::ChannelReport;
+use common::metrics::{max_deviation_m, RunMetrics};
+use common::scenario::Scenario;
+use common::sim::{metrics_from_rows, simulate, DelayModel, TrajectoryRow};
+use common::Vec2;
+use net::arm_node::{read_report, read_rows, ArmReport, ArmRow, Timing};
+use net::node::StopFlag;
+use net::scenario_args::{LoadedScenario, ScenarioArgs};
+use net::stats::Spread;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Arguments of `teleop run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output folder. Default: `runs/<scenario name>`.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Session name (default: a fresh one per run).
+    #[arg(long)]
+    pub session: Option<String>,
+    /// How long the programs wait for each other at start, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout_s: f64,
+}
+
+/// The three roles, in start order.
+const ROLES: [&str; 3] = ["channel-emulator", "master", "slave"];
+
+struct Running {
+    role: &'static str,
+    child: Child,
+    log: PathBuf,
+}
+
+fn free_port() -> Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free port")?;
+    Ok(l.local_addr()?.port())
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+fn terminate(children: &mut [Running]) {
+    for r in children.iter_mut() {
+        if let Ok(None) = r.child.try_wait() {
+            // SAFETY: kill(2) on the pid of our own child.
+            unsafe {
+                libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM);
+            }
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(2);
+    for r in children.iter_mut() {
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = r.child.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if let Ok(None) = r.child.try_wait() {
+            let _ = r.child.kill();
+            let _ = r.child.wait();
+        }
+    }
+}
+
+/// Spawn and supervise the three programs until all exit. Any failure stops the others.
+pub fn run_children(
+    dir: &Path,
+    session: &str,
+    start_timeout_s: f64,
+    stop: &StopFlag,
+) -> Result<()> {
+    let exe = std::env::current_exe().context("locating the teleop executable")?;
+    let port = free_port()?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let scenario = dir.join("scenario.toml");
+    let mut children: Vec<Running> = Vec::new();
+    for role in ROLES {
+        let log = dir.join(format!("{role}.log"));
+        let file =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let mut cmd = Command::new(&exe);
+        cmd.arg(role)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--session")
+            .arg(session)
+            .arg("--out")
+            .arg(dir)
+            .arg("--start-timeout-s")
+            .arg(start_timeout_s.to_string())
+            .arg(if role == "channel-emulator" {
+                "--listen"
+            } else {
+                "--connect"
+            })
+            .arg(&endpoint)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file);
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting the {role} process"))?;
+        children.push(Running { role, child, log });
+    }
+    let mut done = [false; 3];
+    loop {
+        if stop.raised() {
+            terminate(&mut children);
+            bail!("interrupted: stopped the master, the slave and the channel emulator");
+        }
+        for (i, r) in children.iter_mut().enumerate() {
+            if done[i] {
+                continue;
+            }
+            if let Some(status) = r.child.try_wait()? {
+                done[i] = true;
+                if !status.success() {
+                    let role = r.role;
+                    let log = r.log.clone();
+                    terminate(&mut children);
+                    bail!(
+                        "the {role} process failed ({status}); last lines of {}:\n{}",
+                        log.display(),
+                        tail(&log, 8)
+                    );
+                }
+            }
+        }
+        if done.iter().all(|d| *d) {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Per-direction channel figures in `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct DirectionSummary {
+    /// Samples the emulator received.
+    pub samples: u64,
+    /// Samples it dropped on purpose.
+    pub dropped: u64,
+    /// Emulator's own view: publication minus due time, us.
+    pub error_p50_us: f64,
+    /// p99 of the same.
+    pub error_p99_us: f64,
+    /// Largest.
+    pub error_max_us: f64,
+    /// Receiver's view: arrival minus `t_send + T(t_send)`, us.
+    pub e2e_error_p50_us: f64,
+    /// p99 of the same.
+    pub e2e_error_p99_us: f64,
+    /// Largest.
+    pub e2e_error_max_us: f64,
+    /// Samples the receiving arm accepted and held.
+    pub received: u64,
+    /// Samples due within the run (`t_send + T(t_send) <= duration`), which a lossless
+    /// channel must deliver.
+    pub due_within_run: u64,
+}
+
+/// Timing of one arm in `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimingSummary {
+    /// Steps taken.
+    pub ticks: u64,
+    /// Ticks later than 100 us.
+    pub late_ticks: u64,
+    /// Median lateness, us.
+    pub lateness_p50_us: f64,
+    /// p99 lateness, us.
+    pub lateness_p99_us: f64,
+    /// Largest lateness, us.
+    pub lateness_max_us: f64,
+}
+
+impl From<Timing> for TimingSummary {
+    fn from(t: Timing) -> Self {
+        TimingSummary {
+            ticks: t.ticks,
+            late_ticks: t.late_ticks,
+            lateness_p50_us: t.lateness_us.p50,
+            lateness_p99_us: t.lateness_us.p99,
+            lateness_max_us: t.lateness_us.max,
+        }
+    }
+}
+
+/// `timing` of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimingPair {
+    /// The master's loop.
+    pub master: TimingSummary,
+    /// The slave's loop.
+    pub slave: TimingSummary,
+}
+
+/// `channel` of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChannelSummary {
+    /// `Tm` direction.
+    pub master_to_slave: DirectionSummary,
+    /// `Ts` direction.
+    pub slave_to_master: DirectionSummary,
+    /// Payloads the emulator refused, by reason.
+    pub rejected: std::collections::BTreeMap<String, u64>,
+    /// CPU time of the emulator, s.
+    pub emulator_cpu_time_s: f64,
+}
+
+/// `offline_comparison` of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct OfflineComparison {
+    /// Largest distance between the distributed and the offline positions (either arm) at a
+    /// logged step, m.
+    pub max_deviation_m: f64,
+    /// Distributed RMS tracking error over the offline one.
+    pub rms_error_ratio: f64,
+    /// The offline run's RMS tracking error, m.
+    pub offline_rms_m: f64,
+}
+
+/// The summary of a distributed run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `run`.
+    pub kind: &'static str,
+    /// Always `sampled`: the network delivers samples.
+    pub delay_model: &'static str,
+    /// The slave's gravity mode.
+    pub slave_gravity: &'static str,
+    /// The master's gravity mode.
+    pub master_gravity: &'static str,
+    /// The run finished.
+    pub completed: bool,
+    /// The figures.
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
+    /// Arm loop timing.
+    pub timing: TimingPair,
+    /// Channel figures.
+    pub channel: ChannelSummary,
+    /// Against `teleop sim --delay-model sampled`.
+    pub offline_comparison: OfflineComparison,
+    /// Wall-clock time of the run, s.
+    pub wall_time_s: f64,
+    /// Session name used.
+    pub session: String,
+    /// Where it came from.
+    pub provenance: Provenance,
+}
+
+/// Join the arms' logs into trajectory rows on their common grid.
+pub fn merge(sc: &Scenario, master: &[ArmRow], slave: &[ArmRow]) -> Result<Vec<TrajectoryRow>> {
+    if master.len() != slave.len() {
+        bail!(
+            "master.csv has {} rows but slave.csv has {}",
+            master.len(),
+            slave.len()
+        );
+    }
+    master
+        .iter()
+        .zip(slave)
+        .map(|(m, s)| {
+            if m.step != s.step {
+                bail!(
+                    "master and slave logs disagree on the grid: step {} vs {}",
+                    m.step,
+                    s.step
+                );
+            }
+            let t = m.t_s;
+            Ok(TrajectoryRow {
+                t_s: t,
+                x_m: Vec2::new(m.x1_m, m.x2_m),
+                x_s: Vec2::new(s.x1_m, s.x2_m),
+                v_m: Vec2::new(m.v1_m_s, m.v2_m_s),
+                v_s: Vec2::new(s.v1_m_s, s.v2_m_s),
+                a_hat_m: Vec2::new(m.ahat1, m.ahat2),
+                a_hat_s: Vec2::new(s.ahat1, s.ahat2),
+                tm_s: sc.tm.delay_s(t),
+                ts_s: sc.ts.delay_s(t),
+                f_h: Vec2::new(m.fh1_n, m.fh2_n),
+                x_s_at_master: Vec2::new(m.remote_x1_m, m.remote_x2_m),
+                x_m_at_slave: Vec2::new(s.remote_x1_m, s.remote_x2_m),
+                tau_m: Vec2::new(m.tau1_nm, m.tau2_nm),
+                tau_s: Vec2::new(s.tau1_nm, s.tau2_nm),
+            })
+        })
+        .collect()
+}
+
+/// Samples of a sender due within the run under the sampled model.
+fn due_within_run(sc: &Scenario, from: common::Side) -> u64 {
+    let d = sc.delay_from(from);
+    (0..=sc.steps)
+        .filter(|&i| {
+            let t = sc.t_s(i);
+            t + d.delay_s(t) <= sc.duration_s + common::sim::DELIVERY_EPS_S
+        })
+        .count() as u64
+}
+
+fn direction(
+    emu: &channel_emulator::DirectionReport,
+    receiver: &ArmReport,
+    due: u64,
+) -> DirectionSummary {
+    let e: Spread = receiver.inbox.e2e_error_us;
+    DirectionSummary {
+        samples: emu.samples,
+        dropped: emu.dropped,
+        error_p50_us: emu.error_us.p50,
+        error_p99_us: emu.error_us.p99,
+        error_max_us: emu.error_us.max,
+        e2e_error_p50_us: e.p50,
+        e2e_error_p99_us: e.p99,
+        e2e_error_max_us: e.max,
+        received: receiver.inbox.accepted,
+        due_within_run: due,
+    }
+}
+
+/// Build the summary of a finished distributed run in `dir`.
+pub fn summarize(
+    dir: &Path,
+    loaded: &LoadedScenario,
+    session: &str,
+    wall_time_s: f64,
+) -> Result<(RunSummary, Vec<TrajectoryRow>)> {
+    let sc = &loaded.scenario;
+    let m_rows = read_rows(&dir.join("master.csv"))?;
+    let s_rows = read_rows(&dir.join("slave.csv"))?;
+    let m_rep: ArmReport = read_report(&dir.join("master.json"))?;
+    let s_rep: ArmReport = read_report(&dir.join("slave.json"))?;
+    let c_rep: ChannelReport = read_report(&dir.join("channel.json"))?;
+    let rows = merge(sc, &m_rows, &s_rows)?;
+    let metrics = metrics_from_rows(sc, &rows);
+    let offline = simulate(sc, DelayModel::Sampled).context("the offline comparison run")?;
+    let max_dev = max_deviation_m(
+        rows.iter().map(|r| (r.x_m, r.x_s)),
+        offline.rows.iter().map(|r| (r.x_m, r.x_s)),
+    );
+    let summary = RunSummary {
+        scenario: sc.name.clone(),
+        kind: "run",
+        delay_model: DelayModel::Sampled.name(),
+        slave_gravity: sc.slave.gravity_mode.name(),
+        master_gravity: sc.master.gravity_mode.name(),
+        completed: m_rep.completed && s_rep.completed && c_rep.completed,
+        metrics,
+        timing: TimingPair {
+            master: m_rep.timing.into(),
+            slave: s_rep.timing.into(),
+        },
+        channel: ChannelSummary {
+            master_to_slave: direction(
+                &c_rep.master_to_slave,
+                &s_rep,
+                due_within_run(sc, common::Side::Master),
+            ),
+            slave_to_master: direction(
+                &c_rep.slave_to_master,
+                &m_rep,
+                due_within_run(sc, common::Side::Slave),
+            ),
+            rejected: c_rep.rejected.clone(),
+            emulator_cpu_time_s: c_rep.cpu_time_s,
+        },
+        offline_comparison: OfflineComparison {
+            max_deviation_m: max_dev,
+            rms_error_ratio: metrics.tracking.rms_m / offline.metrics.tracking.rms_m,
+            offline_rms_m: offline.metrics.tracking.rms_m,
+        },
+        wall_time_s,
+        session: session.to_string(),
+        provenance: Provenance::of(loaded),
+    };
+    Ok((summary, rows))
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let loaded = args.scenario.load()?;
+    let sc = &loaded.scenario;
+    let session = match &args.session {
+        Some(s) => s.clone(),
+        None => format!(
+            "run-{}-{}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_millis())
+                .unwrap_or(0)
+        ),
+    };
+    net::session::Keys::new(&session)?;
+    let dir = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    output::prepare_dir(&dir, &loaded)?;
+    let stop = StopFlag::install()?;
+    println!(
+        "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
+        sc.name, sc.duration_s
+    );
+    let started = Instant::now();
+    run_children(&dir, &session, args.start_timeout_s, &stop)?;
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let (summary, rows) = summarize(&dir, &loaded, &session, wall_time_s)?;
+    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    print_run_summary(&summary);
+    println!("  wrote {}", dir.display());
+    Ok(())
+}
+
+fn print_run_summary(s: &RunSummary) {
+    println!(
+        "{} (slave gravity {}, distributed over Zenoh): {:.1} s wall time",
+        s.scenario, s.slave_gravity, s.wall_time_s
+    );
+    output::print_metrics(&s.metrics);
+    for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
+        println!(
+            "  {name:<6} loop: {} ticks, {} late (> 100 us); lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us",
+            t.ticks, t.late_ticks, t.lateness_p50_us, t.lateness_p99_us, t.lateness_max_us
+        );
+    }
+    for (name, d) in [
+        ("Tm master->slave", &s.channel.master_to_slave),
+        ("Ts slave->master", &s.channel.slave_to_master),
+    ] {
+        println!(
+            "  {name}: {} samples, {} dropped; emulator error p50 {:.1} us p99 {:.1} us; end-to-end p50 {:.1} us p99 {:.1} us max {:.1} us",
+            d.samples, d.dropped, d.error_p50_us, d.error_p99_us, d.e2e_error_p50_us, d.e2e_error_p99_us, d.e2e_error_max_us
+        );
+    }
+    println!(
+        "  against the offline sampled-delay run: max deviation {:.3} mm, RMS error ratio {:.4}",
+        s.offline_comparison.max_deviation_m * 1e3,
+        s.offline_comparison.rms_error_ratio
+    );
+}
