@@ -41,24 +41,101 @@ pub struct Unreachable {
     pub max_m: f64,
 }
 
+/// The trigonometry of a joint configuration, computed once (two `sin_cos`) and shared by
+/// the kinematics, the dynamics and the regressor: they are evaluated four times per RK4
+/// step on each arm, and the sines and cosines are most of their cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// `sin q1`.
+    pub s1: f64,
+    /// `cos q1`.
+    pub c1: f64,
+    /// `sin q2`.
+    pub s2: f64,
+    /// `cos q2`.
+    pub c2: f64,
+    /// `sin(q1 + q2)`.
+    pub s12: f64,
+    /// `cos(q1 + q2)`.
+    pub c12: f64,
+}
+
+impl Pose {
+    /// The pose of joint angles `q`, rad.
+    #[inline]
+    pub fn new(q: Vec2) -> Pose {
+        let (s1, c1) = q[0].sin_cos();
+        let (s2, c2) = q[1].sin_cos();
+        Pose {
+            s1,
+            c1,
+            s2,
+            c2,
+            s12: s1 * c2 + c1 * s2,
+            c12: c1 * c2 - s1 * s2,
+        }
+    }
+}
+
+/// What a side evaluates from `(q, q')` once per derivative call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// Trigonometry of `q`.
+    pub pose: Pose,
+    /// End-effector position `h(q)`, m.
+    pub x_m: Vec2,
+    /// Jacobian `J(q)`, m/rad.
+    pub j: Mat2,
+    /// End-effector velocity `J q'`, m/s.
+    pub xd_m_s: Vec2,
+    /// Joint rates `q'`, rad/s.
+    pub qd_rad_s: Vec2,
+}
+
 impl Kinematics {
     /// Forward kinematics `x = h(q)`, m.
     pub fn forward(&self, q: Vec2) -> Vec2 {
-        let (l1, l2) = (self.l1_m, self.l2_m);
-        let q12 = q[0] + q[1];
+        self.forward_at(&Pose::new(q))
+    }
+
+    /// Forward kinematics at a pose, m.
+    #[inline]
+    pub fn forward_at(&self, p: &Pose) -> Vec2 {
         Vec2::new(
-            l1 * q[0].cos() + l2 * q12.cos(),
-            l1 * q[0].sin() + l2 * q12.sin(),
+            self.l1_m * p.c1 + self.l2_m * p.c12,
+            self.l1_m * p.s1 + self.l2_m * p.s12,
         )
     }
 
     /// Jacobian `J(q) = dh/dq` of (25), m/rad. `det J = l1 l2 sin q2`.
     pub fn jacobian(&self, q: Vec2) -> Mat2 {
+        self.jacobian_at(&Pose::new(q))
+    }
+
+    /// Jacobian (25) at a pose, m/rad.
+    #[inline]
+    pub fn jacobian_at(&self, p: &Pose) -> Mat2 {
         let (l1, l2) = (self.l1_m, self.l2_m);
-        let q12 = q[0] + q[1];
-        let (s1, c1) = q[0].sin_cos();
-        let (s12, c12) = q12.sin_cos();
-        Mat2::new(-l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12)
+        Mat2::new(
+            -l1 * p.s1 - l2 * p.s12,
+            -l2 * p.s12,
+            l1 * p.c1 + l2 * p.c12,
+            l2 * p.c12,
+        )
+    }
+
+    /// Position, Jacobian and velocity of the state `(q, q')`.
+    #[inline]
+    pub fn frame(&self, q: Vec2, qd: Vec2) -> Frame {
+        let pose = Pose::new(q);
+        let j = self.jacobian_at(&pose);
+        Frame {
+            pose,
+            x_m: self.forward_at(&pose),
+            j,
+            xd_m_s: j * qd,
+            qd_rad_s: qd,
+        }
     }
 
     /// Inverse kinematics on the elbow branch `q2 in (0, pi)`, rad.
@@ -95,8 +172,14 @@ impl ArmParams {
     /// Inertia matrix `M(q)` of (23), kg m^2. Symmetric positive definite for positive masses:
     /// `det M = l1^2 l2^2 m2 (m1 + m2 sin^2 q2) > 0`.
     pub fn mass_matrix(&self, q: Vec2) -> Mat2 {
+        self.mass_matrix_at(&Pose::new(q))
+    }
+
+    /// `M` at a pose.
+    #[inline]
+    pub fn mass_matrix_at(&self, p: &Pose) -> Mat2 {
         let (m1, m2, l1, l2) = (self.m1_kg, self.m2_kg, self.l1_m, self.l2_m);
-        let c2 = q[1].cos();
+        let c2 = p.c2;
         let m11 = (2.0 * l1 * c2 + l2) * l2 * m2 + l1 * l1 * (m1 + m2);
         let m12 = l2 * l2 * m2 + l1 * l2 * m2 * c2;
         let m22 = l2 * l2 * m2;
@@ -105,7 +188,13 @@ impl ArmParams {
 
     /// Centripetal and Coriolis matrix `C(q, q')` of (23), kg m^2 / s. `M' - 2C` is skew.
     pub fn coriolis(&self, q: Vec2, qd: Vec2) -> Mat2 {
-        let h = self.l1_m * self.l2_m * self.m2_kg * q[1].sin();
+        self.coriolis_at(&Pose::new(q), qd)
+    }
+
+    /// `C` at a pose.
+    #[inline]
+    pub fn coriolis_at(&self, p: &Pose, qd: Vec2) -> Mat2 {
+        let h = self.l1_m * self.l2_m * self.m2_kg * p.s2;
         Mat2::new(-h * qd[1], -h * (qd[0] + qd[1]), h * qd[0], 0.0)
     }
 
@@ -126,8 +215,13 @@ impl ArmParams {
 /// Joint-space gravity regressor `R(q) = [[cos(q1+q2), cos q1], [cos(q1+q2), 0]]` of (26), so
 /// that `G(q) = R(q) a` exactly and the paper's task-space regressor is `Y = J^{-T} R`.
 pub fn regressor(q: Vec2) -> Mat2 {
-    let c12 = (q[0] + q[1]).cos();
-    Mat2::new(c12, q[0].cos(), c12, 0.0)
+    regressor_at(&Pose::new(q))
+}
+
+/// `R` at a pose.
+#[inline]
+pub fn regressor_at(p: &Pose) -> Mat2 {
+    Mat2::new(p.c12, p.c1, p.c12, 0.0)
 }
 
 /// `phi(q) = [sin(q1+q2), sin q1]`, whose time derivative is `R(q)^T q'`. The paper's law (10)

@@ -13,7 +13,7 @@
 //! where `J^T Ghat_t = J^T Y a_hat = R a_hat` (identity `J^T Y = R`, `Y = J^{-T} R`). Nothing here
 //! divides by `det J`: the law stays finite at singular poses, where Assumption 1 fails.
 
-use crate::arm::{regressor, Kinematics};
+use crate::arm::{regressor_at, Frame, Kinematics};
 use crate::{Side, Vec2};
 
 /// How a half estimates its own arm's task-space gravity `G_t = Y a`.
@@ -87,15 +87,13 @@ impl ControllerHalf {
         x - x_remote
     }
 
-    /// Joint torque applied to the arm, `u = J^T(-k e - b x') + R a_hat`, N m.
+    /// Joint torque applied to the arm, `u = J^T(-k e - b x') + R a_hat`, N m, at the frame
+    /// `f` of the arm's own state (from `self.kinematics`).
     /// This is `tau_m` on the master and `-tau_s` on the slave, see the module docs.
     #[inline]
-    pub fn joint_torque(&self, q: Vec2, qd: Vec2, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
-        let j = self.kinematics.jacobian(q);
-        let x = self.kinematics.forward(q);
-        let xd = j * qd;
-        let e = self.coupling_error(x, x_remote);
-        j.transpose() * (-self.k * e - self.b * xd) + regressor(q) * a_hat
+    pub fn joint_torque(&self, f: &Frame, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
+        let e = self.coupling_error(f.x_m, x_remote);
+        f.j.transpose() * (-self.k * e - self.b * f.xd_m_s) + regressor_at(&f.pose) * a_hat
     }
 
     /// The paper's torque of (8) from the applied joint torque: `tau_m = u`, `tau_s = -u`.
@@ -108,12 +106,13 @@ impl ControllerHalf {
 
     /// Rate of the gravity estimate `a_hat'`, N m/s. Zero for `known` and `none`.
     #[inline]
-    pub fn a_hat_rate(&self, q: Vec2, qd: Vec2, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
+    pub fn a_hat_rate(&self, f: &Frame, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
+        let qd = f.qd_rad_s;
         match self.gravity {
             GravityEstimator::Known { .. } | GravityEstimator::None => Vec2::zeros(),
             // (10), corrected: a_hat' = -Gamma Y^T x' = -Gamma R^T q'.
             GravityEstimator::Adaptive { gamma } => {
-                -gamma.component_mul(&(regressor(q).transpose() * qd))
+                -gamma.component_mul(&(regressor_at(&f.pose).transpose() * qd))
             }
             GravityEstimator::AdaptiveFiltered {
                 gamma,
@@ -121,10 +120,9 @@ impl ControllerHalf {
                 a_min,
                 a_max,
             } => {
-                let j = self.kinematics.jacobian(q);
-                let e = self.coupling_error(self.kinematics.forward(q), x_remote);
-                let r_t = regressor(q).transpose();
-                let raw = -gamma.component_mul(&(r_t * (qd + lambda * (j.transpose() * e))));
+                let e = self.coupling_error(f.x_m, x_remote);
+                let r_t = regressor_at(&f.pose).transpose();
+                let raw = -gamma.component_mul(&(r_t * (qd + lambda * (f.j.transpose() * e))));
                 project_rate(raw, a_hat, a_min, a_max)
             }
         }

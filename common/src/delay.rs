@@ -108,11 +108,16 @@ mod tests {
     }
 }
 
-/// A delay line: items wait in a min-heap on their due time and come out in due order.
-/// The offline sampled-delay model and the channel emulator both use it, so the network is
-/// emulated by the very queue the simulator models it with.
+/// A delay line: items wait for their due time and come out in due order (ties by sequence
+/// number). The offline sampled-delay model and the channel emulator both use it, so the
+/// network is emulated by the very queue the simulator models it with.
+///
+/// Items pushed in non-decreasing due order (any delay with `T' > -1`, so every paper
+/// profile) go to a FIFO, O(1) per item; an item due before the FIFO's last goes to a min-heap.
+/// Popping takes the earlier of the two heads.
 #[derive(Debug, Clone)]
 pub struct DelayLine<T> {
+    fifo: std::collections::VecDeque<Pending<T>>,
     heap: std::collections::BinaryHeap<Pending<T>>,
 }
 
@@ -121,6 +126,16 @@ struct Pending<T> {
     due_s: f64,
     seq: u64,
     item: T,
+}
+
+impl<T> Pending<T> {
+    fn key(&self) -> (f64, u64) {
+        (self.due_s, self.seq)
+    }
+}
+
+fn earlier(a: (f64, u64), b: (f64, u64)) -> bool {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).is_lt()
 }
 
 impl<T> PartialEq for Pending<T> {
@@ -135,8 +150,7 @@ impl<T> PartialOrd for Pending<T> {
     }
 }
 impl<T> Ord for Pending<T> {
-    /// Reversed, so that `BinaryHeap` (a max-heap) yields the earliest due time first; ties
-    /// go by sequence number.
+    /// Reversed, so that `BinaryHeap` (a max-heap) yields the earliest due time first.
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         other
             .due_s
@@ -148,6 +162,7 @@ impl<T> Ord for Pending<T> {
 impl<T> Default for DelayLine<T> {
     fn default() -> Self {
         DelayLine {
+            fifo: std::collections::VecDeque::new(),
             heap: std::collections::BinaryHeap::new(),
         }
     }
@@ -158,30 +173,68 @@ impl<T> DelayLine<T> {
     pub fn new() -> Self {
         Self::default()
     }
+
     /// Queue `item` (sequence number `seq`) for delivery at `due_s`.
     pub fn push(&mut self, due_s: f64, seq: u64, item: T) {
-        self.heap.push(Pending { due_s, seq, item });
-    }
-    /// The earliest due time waiting, if any.
-    pub fn next_due_s(&self) -> Option<f64> {
-        self.heap.peek().map(|p| p.due_s)
-    }
-    /// Take the earliest item if it is due at `now_s`: `(due_s, seq, item)`.
-    pub fn pop_due(&mut self, now_s: f64) -> Option<(f64, u64, T)> {
-        if self.heap.peek()?.due_s <= now_s {
-            let p = self.heap.pop()?;
-            Some((p.due_s, p.seq, p.item))
-        } else {
-            None
+        let p = Pending { due_s, seq, item };
+        match self.fifo.back() {
+            Some(last) if earlier(p.key(), last.key()) => self.heap.push(p),
+            _ => self.fifo.push_back(p),
         }
     }
+
+    /// Which head is earliest: `Some(true)` for the FIFO, `Some(false)` for the heap.
+    fn head_is_fifo(&self) -> Option<bool> {
+        match (self.fifo.front(), self.heap.peek()) {
+            (None, None) => None,
+            (Some(_), None) => Some(true),
+            (None, Some(_)) => Some(false),
+            (Some(f), Some(h)) => Some(!earlier(h.key(), f.key())),
+        }
+    }
+
+    fn head(&self) -> Option<&Pending<T>> {
+        match self.head_is_fifo()? {
+            true => self.fifo.front(),
+            false => self.heap.peek(),
+        }
+    }
+
+    /// The earliest due time waiting, if any.
+    pub fn next_due_s(&self) -> Option<f64> {
+        self.head().map(|p| p.due_s)
+    }
+
+    /// The earliest item, without taking it.
+    pub fn peek(&self) -> Option<&T> {
+        self.head().map(|p| &p.item)
+    }
+
+    /// Take the earliest item if it is due at `now_s`: `(due_s, seq, item)`.
+    pub fn pop_due(&mut self, now_s: f64) -> Option<(f64, u64, T)> {
+        if self.head()?.due_s > now_s {
+            return None;
+        }
+        let p = match self.head_is_fifo()? {
+            true => self.fifo.pop_front()?,
+            false => self.heap.pop()?,
+        };
+        Some((p.due_s, p.seq, p.item))
+    }
+
+    /// The waiting items, in no particular order.
+    pub fn iter(&self) -> impl Iterator<Item = &T> {
+        self.fifo.iter().chain(self.heap.iter()).map(|p| &p.item)
+    }
+
     /// Number of items waiting.
     pub fn len(&self) -> usize {
-        self.heap.len()
+        self.fifo.len() + self.heap.len()
     }
+
     /// Nothing is waiting.
     pub fn is_empty(&self) -> bool {
-        self.heap.is_empty()
+        self.len() == 0
     }
 }
 
@@ -201,15 +254,31 @@ mod line_tests {
         assert_eq!(l.pop_due(1.5), None);
         assert_eq!(l.next_due_s(), Some(2.0));
     }
-}
 
-impl<T> DelayLine<T> {
-    /// The waiting items, in no particular order.
-    pub fn iter(&self) -> impl Iterator<Item = &T> {
-        self.heap.iter().map(|p| &p.item)
-    }
-    /// The earliest item, without taking it.
-    pub fn peek(&self) -> Option<&T> {
-        self.heap.peek().map(|p| &p.item)
+    /// Any push order comes out sorted by (due, seq), whichever structure holds the item.
+    #[test]
+    fn arbitrary_orders_come_out_sorted() {
+        let mut l = DelayLine::new();
+        let mut x: u64 = 12345;
+        let mut pushed = Vec::new();
+        for seq in 0..2000u64 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let due = if seq % 3 == 0 {
+                seq as f64
+            } else {
+                (x >> 40) as f64 / 1e3
+            };
+            l.push(due, seq, seq);
+            pushed.push((due, seq));
+        }
+        pushed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut out = Vec::new();
+        while let Some((due, seq, _)) = l.pop_due(f64::INFINITY) {
+            out.push((due, seq));
+        }
+        assert_eq!(out, pushed);
+        assert!(l.is_empty());
     }
 }

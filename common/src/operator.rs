@@ -68,8 +68,41 @@ pub fn envelope(t_s: f64, active_s: f64, ramp_s: f64) -> f64 {
 
 impl Operator {
     /// `F_h` at time `t_s` with the master at `x_m` moving at `xd_m_s`, N (paper's sign).
+    ///
+    /// Every model is affine in the state: `F_h = f0(t) + K_h x_m + B_h x_m'`, with the
+    /// time-only part [`Operator::feedforward_n`] and the gains [`Operator::gains`].
     #[inline]
     pub fn force_n(&self, t_s: f64, x_m: Vec2, xd_m_s: Vec2) -> Vec2 {
+        self.force_with(self.feedforward_n(t_s), x_m, xd_m_s)
+    }
+
+    /// `F_h` from a precomputed feedforward `f0(t)`, N.
+    #[inline]
+    pub fn force_with(&self, feedforward_n: Vec2, x_m: Vec2, xd_m_s: Vec2) -> Vec2 {
+        let (k, b) = self.gains();
+        if k == 0.0 && b == 0.0 {
+            feedforward_n
+        } else {
+            feedforward_n + k * x_m + b * xd_m_s
+        }
+    }
+
+    /// `(K_h, B_h)` of the affine form, N/m and N s/m (zero for pure force profiles).
+    #[inline]
+    pub fn gains(&self) -> (f64, f64) {
+        match *self {
+            Operator::Impedance {
+                stiffness_n_m,
+                damping_n_s_m,
+                ..
+            } => (stiffness_n_m, damping_n_s_m),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// The time-only part `f0(t)` of `F_h`, N.
+    #[inline]
+    pub fn feedforward_n(&self, t_s: f64) -> Vec2 {
         match *self {
             Operator::None => Vec2::zeros(),
             Operator::Rotating {
@@ -86,16 +119,14 @@ impl Operator {
                 active_s,
                 ramp_s,
             } => force_n * envelope(t_s, active_s, ramp_s),
+            // F_h = -(K_h (x_target - x_m) - B_h x_m') = -K_h x_target + K_h x_m + B_h x_m'.
             Operator::Impedance {
                 center_m,
                 radius_m,
                 omega_rad_s,
                 stiffness_n_m,
-                damping_n_s_m,
-            } => {
-                let target = self::target(center_m, radius_m, omega_rad_s, t_s);
-                -(stiffness_n_m * (target - x_m) - damping_n_s_m * xd_m_s)
-            }
+                ..
+            } => -stiffness_n_m * self::target(center_m, radius_m, omega_rad_s, t_s),
         }
     }
 

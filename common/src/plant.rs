@@ -4,7 +4,7 @@
 //! slave (the paper's sign in (1)). `f_ext` is the task-space force the outside world applies
 //! to the end effector: `-F_h` on the master (the paper writes `-J^T F_h`), `F_e` on the slave.
 
-use crate::arm::ArmParams;
+use crate::arm::{regressor_at, ArmParams, Frame};
 use crate::{rk4, Vec2};
 use nalgebra::Vector4;
 
@@ -22,12 +22,18 @@ impl ArmParams {
     ///
     /// `M` is always invertible for positive masses (see [`ArmParams::mass_matrix`]), so this
     /// is finite for every finite input, singular poses of `J` included.
-    #[inline]
     pub fn acceleration(&self, q: Vec2, qd: Vec2, u_nm: Vec2, f_ext_n: Vec2) -> Vec2 {
-        let m = self.mass_matrix(q);
-        let rhs = u_nm + self.kinematics().jacobian(q).transpose() * f_ext_n
-            - self.coriolis(q, qd) * qd
-            - self.gravity(q);
+        self.acceleration_at(&self.kinematics().frame(q, qd), u_nm, f_ext_n)
+    }
+
+    /// [`ArmParams::acceleration`] at a precomputed frame.
+    #[inline]
+    pub fn acceleration_at(&self, f: &Frame, u_nm: Vec2, f_ext_n: Vec2) -> Vec2 {
+        let qd = f.qd_rad_s;
+        let m = self.mass_matrix_at(&f.pose);
+        let rhs = u_nm + f.j.transpose() * f_ext_n
+            - self.coriolis_at(&f.pose, qd) * qd
+            - regressor_at(&f.pose) * self.gravity_params();
         // Closed-form 2x2 solve: M is SPD, det > 0.
         let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
         Vec2::new(

@@ -18,11 +18,31 @@ pub fn step<const N: usize>(
     y: &SVector<f64, N>,
     dt: f64,
 ) -> SVector<f64, N> {
+    step_indexed(|_, t, y| f(t, y), t, y, dt)
+}
+
+/// The three distinct stage times of a step, `[t, t + dt/2, t + dt]`, exactly as
+/// [`step_indexed`] computes them.
+#[inline]
+pub fn stage_times(t: f64, dt: f64) -> [f64; 3] {
+    [t, t + 0.5 * dt, t + dt]
+}
+
+/// [`step`], telling `f` which of the three distinct stage times it is called at
+/// (`0, 1, 1, 2`), so that time-only inputs can be evaluated three times per step, not four.
+#[inline]
+pub fn step_indexed<const N: usize>(
+    mut f: impl FnMut(usize, f64, &SVector<f64, N>) -> SVector<f64, N>,
+    t: f64,
+    y: &SVector<f64, N>,
+    dt: f64,
+) -> SVector<f64, N> {
     let half = 0.5 * dt;
-    let k1 = f(t, y);
-    let k2 = f(t + half, &(y + k1 * half));
-    let k3 = f(t + half, &(y + k2 * half));
-    let k4 = f(t + dt, &(y + k3 * dt));
+    let ts = stage_times(t, dt);
+    let k1 = f(0, ts[0], y);
+    let k2 = f(1, ts[1], &(y + k1 * half));
+    let k3 = f(1, ts[1], &(y + k2 * half));
+    let k4 = f(2, ts[2], &(y + k3 * dt));
     y + (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0)
 }
 

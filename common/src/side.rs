@@ -78,23 +78,21 @@ impl ArmSide {
     /// `d/dt [q, q', a_hat]` at time `t_s` with the remote position `x_remote_m`.
     #[inline]
     pub fn derivative(&self, t_s: f64, y: &StateVector, x_remote_m: Vec2) -> StateVector {
-        let s = SideState(*y);
-        let (q, qd, a_hat) = (s.q_rad(), s.qd_rad_s(), s.a_hat());
-        let u = self.controller.joint_torque(q, qd, a_hat, x_remote_m);
-        let f_ext = self.external_force_n(t_s, q, qd);
-        let qdd = self.arm.acceleration(q, qd, u, f_ext);
-        let a_rate = self.controller.a_hat_rate(q, qd, a_hat, x_remote_m);
-        StateVector::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], a_rate[0], a_rate[1]])
+        self.derivative_with(y, x_remote_m, self.operator.feedforward_n(t_s))
     }
 
-    /// Task-space force the outside world applies to the end effector: `-F_h` (1).
+    /// [`ArmSide::derivative`] with the operator's time-only force `f0(t)` precomputed.
     #[inline]
-    fn external_force_n(&self, t_s: f64, q: Vec2, qd: Vec2) -> Vec2 {
-        if let Operator::None = self.operator {
-            return Vec2::zeros();
-        }
-        let k = self.controller.kinematics;
-        -self.operator.force_n(t_s, k.forward(q), k.jacobian(q) * qd)
+    pub fn derivative_with(&self, y: &StateVector, x_remote_m: Vec2, f_h0_n: Vec2) -> StateVector {
+        let s = SideState(*y);
+        let (qd, a_hat) = (s.qd_rad_s(), s.a_hat());
+        let f = self.controller.kinematics.frame(s.q_rad(), qd);
+        let u = self.controller.joint_torque(&f, a_hat, x_remote_m);
+        // The force the hand applies to the arm is -F_h (1).
+        let f_ext = -self.operator.force_with(f_h0_n, f.x_m, f.xd_m_s);
+        let qdd = self.arm.acceleration_at(&f, u, f_ext);
+        let a_rate = self.controller.a_hat_rate(&f, a_hat, x_remote_m);
+        StateVector::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], a_rate[0], a_rate[1]])
     }
 
     /// Advance `state` from `t_s` by `dt_s`, reading the remote position at each RK4 stage time
@@ -108,7 +106,13 @@ impl ArmSide {
         dt_s: f64,
         mut remote: impl FnMut(f64) -> Vec2,
     ) -> SideState {
-        let y = rk4::step(|t, y| self.derivative(t, y, remote(t)), t_s, &state.0, dt_s);
+        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.operator.feedforward_n(t));
+        let y = rk4::step_indexed(
+            |k, t, y| self.derivative_with(y, remote(t), ff[k]),
+            t_s,
+            &state.0,
+            dt_s,
+        );
         self.finish_step(y)
     }
 
@@ -123,18 +127,16 @@ impl ArmSide {
 
     /// Position, velocity, torque and operator force at `t_s`.
     pub fn outputs(&self, t_s: f64, state: &SideState, x_remote_m: Vec2) -> SideOutputs {
-        let (q, qd) = (state.q_rad(), state.qd_rad_s());
-        let k = self.controller.kinematics;
-        let x = k.forward(q);
-        let xd = k.jacobian(q) * qd;
-        let u = self
+        let f = self
             .controller
-            .joint_torque(q, qd, state.a_hat(), x_remote_m);
+            .kinematics
+            .frame(state.q_rad(), state.qd_rad_s());
+        let u = self.controller.joint_torque(&f, state.a_hat(), x_remote_m);
         SideOutputs {
-            x_m: x,
-            xd_m_s: xd,
+            x_m: f.x_m,
+            xd_m_s: f.xd_m_s,
             tau_nm: self.controller.paper_torque(u),
-            f_h_n: self.operator.force_n(t_s, x, xd),
+            f_h_n: self.operator.force_n(t_s, f.x_m, f.xd_m_s),
         }
     }
 }

@@ -306,19 +306,25 @@ fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         let mut y = SVector::<f64, 12>::zeros();
         y.fixed_rows_mut::<6>(0).copy_from(&sm.0);
         y.fixed_rows_mut::<6>(6).copy_from(&ss.0);
-        let y = rk4::step(
-            |ts, y: &SVector<f64, 12>| {
+        // Time-only inputs at the three distinct stage times.
+        let times = rk4::stage_times(t, sc.dt_s);
+        let tm = times.map(|t| sc.tm.delay_s(t));
+        let ts = times.map(|t| sc.ts.delay_s(t));
+        let ff_m = times.map(|t| master.operator.feedforward_n(t));
+        let ff_s = times.map(|t| slave.operator.feedforward_n(t));
+        let y = rk4::step_indexed(
+            |k, t_stage, y: &SVector<f64, 12>| {
                 let ym = y.fixed_rows::<6>(0).into_owned();
                 let ys = y.fixed_rows::<6>(6).into_owned();
                 let xm_stage = km.forward(Vec2::new(ym[0], ym[1]));
                 let xs_stage = ks.forward(Vec2::new(ys[0], ys[1]));
-                let rm = hs.read(ts - sc.ts.delay_s(ts), ts, xs_stage);
-                let rs = hm.read(ts - sc.tm.delay_s(ts), ts, xm_stage);
+                let rm = hs.read(t_stage - ts[k], t_stage, xs_stage);
+                let rs = hm.read(t_stage - tm[k], t_stage, xm_stage);
                 let mut dy = SVector::<f64, 12>::zeros();
                 dy.fixed_rows_mut::<6>(0)
-                    .copy_from(&master.derivative(ts, &ym, rm));
+                    .copy_from(&master.derivative_with(&ym, rm, ff_m[k]));
                 dy.fixed_rows_mut::<6>(6)
-                    .copy_from(&slave.derivative(ts, &ys, rs));
+                    .copy_from(&slave.derivative_with(&ys, rs, ff_s[k]));
                 dy
             },
             t,

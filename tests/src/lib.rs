@@ -1,0 +1,103 @@
+//! Helpers of the integration tests: find (and if needed build) the `teleop` executable, run
+//! it, read what it wrote. The tests run real processes on real files; nothing is mocked.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
+}
+
+/// The `teleop` executable of the release profile, built once per test binary.
+pub fn teleop_bin() -> PathBuf {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let target = std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| workspace().join("target"));
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .current_dir(workspace())
+            .args(["build", "--release", "-p", "teleop", "--bin", "teleop"])
+            .status()
+            .expect("running cargo build");
+        assert!(status.success(), "building teleop failed");
+        target.join("release").join("teleop")
+    })
+    .clone()
+}
+
+/// Run `teleop` with `args` in the workspace root.
+pub fn teleop(args: &[&str]) -> Output {
+    Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(args)
+        .output()
+        .expect("running teleop")
+}
+
+/// A fresh, empty temporary folder under the target directory, unique per test.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = workspace()
+        .join("target")
+        .join("test-scratch")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("creating scratch folder");
+    dir
+}
+
+/// Parse a JSON file.
+pub fn json(path: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parsing {}: {e}", path.display()))
+}
+
+/// A number at a dotted path of a JSON value.
+pub fn num(v: &serde_json::Value, path: &str) -> f64 {
+    let mut cur = v;
+    for p in path.split('.') {
+        cur = &cur[p];
+    }
+    cur.as_f64()
+        .unwrap_or_else(|| panic!("{path} is not a number: {cur}"))
+}
+
+/// Read a CSV into its header and rows of numbers.
+pub fn csv_numbers(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut r =
+        csv::Reader::from_path(path).unwrap_or_else(|e| panic!("opening {}: {e}", path.display()));
+    let header: Vec<String> = r
+        .headers()
+        .expect("header")
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            rec.expect("record")
+                .iter()
+                .map(|s| s.parse::<f64>().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Assert a command succeeded, showing its output otherwise.
+pub fn assert_success(out: &Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

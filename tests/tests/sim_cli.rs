@@ -1,0 +1,234 @@
+//! `teleop sim` from the outside: its files, its determinism, the six paper cases, and the
+//! refusal of every bad scenario in `fixtures/bad` with exit code 2 and the key named.
+
+use tests::{assert_success, csv_numbers, json, num, scratch, teleop, workspace};
+
+const CONTRACT: [&str; 17] = [
+    "t_s", "xm1", "xm2", "xs1", "xs2", "vm1", "vm2", "vs1", "vs2", "ahat_m1", "ahat_m2", "ahat_s1",
+    "ahat_s2", "tm_s", "ts_s", "fh1", "fh2",
+];
+
+#[test]
+fn sim_writes_the_documented_files_and_is_byte_identical_across_runs() {
+    let dir = scratch("sim-files");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    for d in [&a, &b] {
+        assert_success(&teleop(&["sim", "--out", d.to_str().unwrap()]));
+    }
+    let (header, rows) = csv_numbers(&a.join("trajectory.csv"));
+    assert_eq!(&header[..17], &CONTRACT);
+    assert_eq!(
+        rows.len(),
+        2001,
+        "a row every 10 ms over 20 s, t = 0 and t = 20 included"
+    );
+    assert_eq!(rows[0][0], 0.0);
+    assert!((rows[2000][0] - 20.0).abs() < 1e-9);
+    assert!(rows.iter().flatten().all(|v| v.is_finite()));
+    assert_eq!(
+        std::fs::read(a.join("trajectory.csv")).unwrap(),
+        std::fs::read(b.join("trajectory.csv")).unwrap(),
+        "two runs of the same scenario must give identical bytes"
+    );
+    let s = json(&a.join("summary.json"));
+    for key in [
+        "tracking.rms_m",
+        "tracking.max_m",
+        "tracking.rms_last5s_m",
+        "tracking.max_last5s_m",
+        "delayed_tracking.rms_m",
+        "stability_condition.lhs",
+        "stability_condition.rhs",
+        "wall_time_s",
+    ] {
+        assert!(num(&s, key).is_finite(), "{key}");
+    }
+    assert_eq!(s["stability_condition"]["holds"], true);
+    assert_eq!(s["estimates"]["slave_a_true"][1].as_f64(), Some(30.0));
+    assert_eq!(
+        s["provenance"]["scenario_sha256"].as_str().map(str::len),
+        Some(64)
+    );
+    // The resolved scenario in the folder reproduces the run.
+    let again = dir.join("again");
+    assert_success(&teleop(&[
+        "sim",
+        "--scenario",
+        a.join("scenario.toml").to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]));
+    assert_eq!(
+        std::fs::read(a.join("trajectory.csv")).unwrap(),
+        std::fs::read(again.join("trajectory.csv")).unwrap()
+    );
+}
+
+/// One row of the paper's Section 4 and what we measured for it (`teleop sim`, continuous
+/// model). Regression values in addition to the property tests, with 1 % tolerance.
+struct Case {
+    g: &'static str,
+    mode: &'static str,
+    rms_last5s_m: f64,
+}
+
+#[test]
+fn the_six_paper_cases_and_the_filtered_law() {
+    let cases = [
+        Case {
+            g: "5.0",
+            mode: "known",
+            rms_last5s_m: 0.0019,
+        },
+        Case {
+            g: "5.0",
+            mode: "none",
+            rms_last5s_m: 0.0703,
+        },
+        Case {
+            g: "5.0",
+            mode: "adaptive",
+            rms_last5s_m: 0.0709,
+        },
+        Case {
+            g: "1.0",
+            mode: "known",
+            rms_last5s_m: 0.0019,
+        },
+        Case {
+            g: "1.0",
+            mode: "none",
+            rms_last5s_m: 0.1067,
+        },
+        Case {
+            g: "1.0",
+            mode: "adaptive",
+            rms_last5s_m: 0.1059,
+        },
+    ];
+    let dir = scratch("six-cases");
+    let mut measured = std::collections::BTreeMap::new();
+    for c in &cases {
+        let out = dir.join(format!("{}-{}", c.g, c.mode));
+        assert_success(&teleop(&[
+            "sim",
+            "--set",
+            &format!("slave.arm.g_m_s2={}", c.g),
+            "--set",
+            &format!("slave.controller.gravity=\"{}\"", c.mode),
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let s = json(&out.join("summary.json"));
+        let v = num(&s, "tracking.rms_last5s_m");
+        assert!(
+            (v - c.rms_last5s_m).abs() <= 0.01 * c.rms_last5s_m + 5e-5,
+            "g = {} {}: last-5 s RMS {v} m, expected {} m",
+            c.g,
+            c.mode,
+            c.rms_last5s_m
+        );
+        measured.insert((c.g, c.mode), v);
+    }
+    // What the paper claims and what we find: known gravity tracks; the paper's law does not
+    // improve on no compensation by more than 2 % (its estimate can move by at most 0.2).
+    for g in ["5.0", "1.0"] {
+        let (known, none, adaptive) = (
+            measured[&(g, "known")],
+            measured[&(g, "none")],
+            measured[&(g, "adaptive")],
+        );
+        assert!(known < 0.1 * none, "g = {g}: known {known} vs none {none}");
+        assert!(
+            (adaptive - none).abs() < 0.02 * none,
+            "g = {g}: adaptive {adaptive} vs none {none}"
+        );
+    }
+    // Our filtered law on the same cases gets within a few mm, and learns a.
+    for (scenario, a_true) in [
+        ("scenarios/mars.toml", [7.42, 22.26]),
+        ("scenarios/moon.toml", [3.24, 9.72]),
+    ] {
+        let out = dir.join(scenario.replace('/', "-"));
+        assert_success(&teleop(&[
+            "sim",
+            "--scenario",
+            scenario,
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let s = json(&out.join("summary.json"));
+        assert!(num(&s, "tracking.rms_last5s_m") < 0.005, "{scenario}");
+        for (i, a) in a_true.iter().enumerate() {
+            let est = s["estimates"]["slave_a_hat_final"][i].as_f64().unwrap();
+            assert!(
+                (est - a).abs() < 0.02 * a,
+                "{scenario}: a_hat[{i}] = {est}, true {a}"
+            );
+        }
+    }
+}
+
+#[test]
+fn every_bad_scenario_is_refused_with_its_key_and_exit_code_2() {
+    let fixtures = workspace().join("tests").join("fixtures").join("bad");
+    let dir = scratch("bad");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&fixtures).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let key = text
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect-key: "))
+            .unwrap_or_else(|| panic!("{} lacks an expect-key line", path.display()))
+            .trim()
+            .to_string();
+        let out_dir = dir.join(path.file_stem().unwrap());
+        let out = teleop(&[
+            "sim",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{}: {stderr}", path.display());
+        assert!(
+            stderr.contains(&key),
+            "{}: error should name {key}: {stderr}",
+            path.display()
+        );
+        assert!(!stderr.contains("panicked"), "{}: {stderr}", path.display());
+        assert!(
+            !out_dir.exists(),
+            "{}: no run folder may be written for bad input",
+            path.display()
+        );
+        n += 1;
+    }
+    assert!(n >= 15, "only {n} fixtures");
+}
+
+#[test]
+fn bad_arguments_are_refused_with_exit_code_2() {
+    for args in [
+        vec!["sim", "--set", "slave.arm.l1_m=-0.5"],
+        vec!["sim", "--set", "no-equals-sign"],
+        vec!["sim", "--delay-model", "quantum"],
+        vec!["sim", "--scenario", "does/not/exist.toml"],
+        vec!["sim", "--log-every", "0"],
+        vec!["run", "--set", "run.dt_s=0"],
+        vec!["run", "--session", "bad/session"],
+    ] {
+        let out = teleop(&args);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = teleop(&["sim", "--set", "slave.arm.l1_m=-0.5"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("slave.arm.l1_m: must be > 0, got -0.5"));
+}
