@@ -3,6 +3,9 @@
 //! No physics here: that is `common`'s.
 
 mod output;
+mod paper;
+mod progress;
+mod report;
 mod run_cmd;
 mod sim_cmd;
 mod trajectory;
@@ -25,6 +28,10 @@ enum Command {
     /// Run a scenario in real time as three processes (master, slave, channel emulator) over
     /// Zenoh on loopback, then write the merged logs, timing and channel figures.
     Run(run_cmd::RunArgs),
+    /// Render the figures of a run folder (PNG and SVG in DIR/plots/).
+    Report(report::ReportArgs),
+    /// Reproduce Section 4 of the paper: eight cases, their figures and REPORT.md.
+    Paper(paper::PaperArgs),
     /// The master program (what `teleop run` starts; also the `master` binary).
     #[command(hide = true)]
     Master(net::node::NodeArgs),
@@ -41,6 +48,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(args),
         Command::Run(args) => run_cmd::run(args),
+        Command::Report(args) => report::run(args),
+        Command::Paper(args) => paper::run(args),
         Command::Master(args) => {
             net::node::init_logging();
             master::run(args)

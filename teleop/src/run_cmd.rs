@@ -35,6 +35,9 @@ pub struct RunArgs {
     /// How long the programs wait for each other at start, s.
     #[arg(long, default_value_t = 30.0)]
     pub start_timeout_s: f64,
+    /// Do not render the figures (see `teleop report`).
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// The three roles, in start order.
@@ -85,6 +88,7 @@ fn terminate(children: &mut [Running]) {
 pub fn run_children(
     dir: &Path,
     session: &str,
+    duration_s: f64,
     start_timeout_s: f64,
     stop: &StopFlag,
 ) -> Result<()> {
@@ -121,8 +125,12 @@ pub fn run_children(
             .with_context(|| format!("starting the {role} process"))?;
         children.push(Running { role, child, log });
     }
+    let progress = crate::progress::Progress::start(&endpoint, session, duration_s);
     let mut done = [false; 3];
     loop {
+        if let Some(p) = &progress {
+            p.tick(duration_s);
+        }
         if stop.raised() {
             terminate(&mut children);
             bail!("interrupted: stopped the master, the slave and the channel emulator");
@@ -404,34 +412,19 @@ pub fn summarize(
 pub fn run(args: RunArgs) -> Result<()> {
     let loaded = args.scenario.load()?;
     let sc = &loaded.scenario;
-    let session = match &args.session {
-        Some(s) => s.clone(),
-        None => format!(
-            "run-{}-{}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_millis())
-                .unwrap_or(0)
-        ),
-    };
-    net::session::Keys::new(&session)?;
+    let session = args.session.clone().unwrap_or_else(fresh_session);
     let dir = args
         .out
         .unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
-    output::prepare_dir(&dir, &loaded)?;
-    let stop = StopFlag::install()?;
     println!(
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
     );
-    let started = Instant::now();
-    run_children(&dir, &session, args.start_timeout_s, &stop)?;
-    let wall_time_s = started.elapsed().as_secs_f64();
-    let (summary, rows) = summarize(&dir, &loaded, &session, wall_time_s)?;
-    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
-    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    let summary = run_to_dir(&loaded, &dir, &session, args.start_timeout_s)?;
     print_run_summary(&summary);
+    if !args.no_plots {
+        crate::report::render(&dir)?;
+    }
     println!("  wrote {}", dir.display());
     Ok(())
 }
@@ -462,4 +455,41 @@ fn print_run_summary(s: &RunSummary) {
         s.offline_comparison.max_deviation_m * 1e3,
         s.offline_comparison.rms_error_ratio
     );
+}
+
+/// Run `loaded` through the three processes and write the run folder `dir` (no figures).
+pub fn run_to_dir(
+    loaded: &LoadedScenario,
+    dir: &Path,
+    session: &str,
+    start_timeout_s: f64,
+) -> Result<RunSummary> {
+    net::session::Keys::new(session)?;
+    output::prepare_dir(dir, loaded)?;
+    let stop = StopFlag::install()?;
+    let started = Instant::now();
+    run_children(
+        dir,
+        session,
+        loaded.scenario.duration_s,
+        start_timeout_s,
+        &stop,
+    )?;
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let (summary, rows) = summarize(dir, loaded, session, wall_time_s)?;
+    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// A fresh session name: process id and milliseconds.
+pub fn fresh_session() -> String {
+    format!(
+        "run-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0)
+    )
 }

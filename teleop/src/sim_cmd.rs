@@ -5,8 +5,8 @@ use crate::trajectory;
 use anyhow::Result;
 use common::sim::{simulate, DelayModel};
 use net::exit::BadInput;
-use net::scenario_args::ScenarioArgs;
-use std::path::PathBuf;
+use net::scenario_args::{LoadedScenario, ScenarioArgs};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Arguments of `teleop sim`.
@@ -24,6 +24,9 @@ pub struct SimArgs {
     /// Log a row every N steps (overrides `run.log_every`; default: every 10 ms).
     #[arg(long, value_name = "N")]
     pub log_every: Option<u32>,
+    /// Do not render the figures (see `teleop report`).
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// `--delay-model` values.
@@ -59,11 +62,37 @@ pub fn run(args: SimArgs) -> Result<()> {
         .out
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("sim-{}", sc.name)));
 
+    let summary = simulate_to_dir(&loaded, model, &dir)?;
+
+    println!(
+        "{} (slave gravity {}, g = {} m/s^2, {} delays): {} s in {} steps, computed in {:.1} ms",
+        sc.name,
+        sc.slave.gravity_mode.name(),
+        sc.slave.arm.g_m_s2,
+        model.name(),
+        sc.duration_s,
+        sc.steps,
+        summary.wall_time_s * 1e3
+    );
+    output::print_metrics(&summary.metrics);
+    if !args.no_plots {
+        crate::report::render(&dir)?;
+    }
+    println!("  wrote {}", dir.display());
+    Ok(())
+}
+
+/// Run `loaded` offline with `model` and write the run folder `dir` (no figures).
+pub fn simulate_to_dir(
+    loaded: &LoadedScenario,
+    model: DelayModel,
+    dir: &Path,
+) -> Result<SimSummary> {
+    let sc = &loaded.scenario;
     let started = Instant::now();
     let out = simulate(sc, model)?;
     let wall_time_s = started.elapsed().as_secs_f64();
-
-    output::prepare_dir(&dir, &loaded)?;
+    output::prepare_dir(dir, loaded)?;
     trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
     let summary = SimSummary {
         scenario: sc.name.clone(),
@@ -74,21 +103,8 @@ pub fn run(args: SimArgs) -> Result<()> {
         completed: true,
         metrics: out.metrics,
         wall_time_s,
-        provenance: Provenance::of(&loaded),
+        provenance: Provenance::of(loaded),
     };
     output::write_json_atomic(&dir.join("summary.json"), &summary)?;
-
-    println!(
-        "{} (slave gravity {}, g = {} m/s^2, {} delays): {} s in {} steps, computed in {:.1} ms",
-        sc.name,
-        sc.slave.gravity_mode.name(),
-        sc.slave.arm.g_m_s2,
-        model.name(),
-        sc.duration_s,
-        sc.steps,
-        wall_time_s * 1e3
-    );
-    output::print_metrics(&out.metrics);
-    println!("  wrote {}", dir.display());
-    Ok(())
+    Ok(summary)
 }
