@@ -13,21 +13,33 @@ pub fn workspace() -> PathBuf {
         .to_path_buf()
 }
 
-/// The `teleop` executable of the release profile, built once per test binary.
+/// The `teleop` executable of the profile these tests were built with.
+///
+/// `cargo test --workspace` builds it (the `teleop` package has an integration test of its
+/// own, which makes cargo build its binary with the same features as everything else), next to
+/// this test binary's `deps/` folder. When a test of this crate is run alone and the binary is
+/// missing, it is built here with the same profile.
 pub fn teleop_bin() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
-        let target = std::env::var_os("CARGO_TARGET_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| workspace().join("target"));
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .current_dir(workspace())
-            .args(["build", "--release", "-p", "teleop", "--bin", "teleop"])
-            .status()
-            .expect("running cargo build");
-        assert!(status.success(), "building teleop failed");
-        target.join("release").join("teleop")
+        let exe = std::env::current_exe().expect("test executable path");
+        let profile_dir = exe
+            .parent()
+            .and_then(|deps| deps.parent())
+            .expect("target/<profile>/deps/<test>")
+            .to_path_buf();
+        let bin = profile_dir.join("teleop");
+        if !bin.exists() {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let mut cmd = Command::new(cargo);
+            cmd.current_dir(workspace()).args(["build", "-p", "teleop", "--bin", "teleop"]);
+            if profile_dir.file_name().is_some_and(|n| n == "release") {
+                cmd.arg("--release");
+            }
+            let status = cmd.status().expect("running cargo build");
+            assert!(status.success(), "building teleop failed");
+        }
+        bin
     })
     .clone()
 }
