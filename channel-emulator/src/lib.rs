@@ -75,6 +75,8 @@ pub struct DirectionReport {
 /// `channel.json`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ChannelReport {
+    /// Session name.
+    pub session: String,
     /// The run ended normally (both arms finished).
     pub completed: bool,
     /// Why not, if not.
@@ -190,6 +192,8 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let clock = Arc::new(SystemClock::new(args.sleep));
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    // The run folder's resolved scenario: whoever collects the run (`teleop collect`) reads it.
+    write_if_changed(&args.out.join("scenario.toml"), &loaded.resolved_toml)?;
     let session = session::open(args.zenoh.config(&[], &[DEFAULT_ENDPOINT])?)?;
     let _token = session
         .liveliness()
@@ -300,7 +304,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .unwrap_or(Some("the watcher thread panicked".into()));
 
     let st = shared.state.lock().expect("state lock");
-    let report = report(&st, epoch, reason.clone());
+    let report = report(&st, &args.session, epoch, reason.clone());
     write_records(&args.out.join("channel.csv"), &st.records)?;
     net::arm_node::write_report(&args.out.join("channel.json"), &report)?;
     tracing::info!(
@@ -369,7 +373,7 @@ fn schedule(
     }
 }
 
-fn report(st: &State, epoch: u64, reason: Option<String>) -> ChannelReport {
+fn report(st: &State, session: &str, epoch: u64, reason: Option<String>) -> ChannelReport {
     let dir = |from: Side| {
         let name = direction_name(from);
         let rows: Vec<&ChannelRecord> = st.records.iter().filter(|r| r.direction == name).collect();
@@ -387,6 +391,7 @@ fn report(st: &State, epoch: u64, reason: Option<String>) -> ChannelReport {
         }
     };
     ChannelReport {
+        session: session.to_string(),
         completed: reason.is_none(),
         reason,
         epoch_unix_ns: epoch,
@@ -425,5 +430,17 @@ pub fn write_records(path: &Path, records: &[ChannelRecord]) -> Result<()> {
     }
     w.flush()
         .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Write `text` to `path` atomically, unless it already holds exactly that (under `teleop run`
+/// the arms may be reading the same file).
+fn write_if_changed(path: &Path, text: &str) -> Result<()> {
+    if std::fs::read_to_string(path).is_ok_and(|t| t == text) {
+        return Ok(());
+    }
+    let tmp = path.with_extension("toml.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())
 }

@@ -28,6 +28,12 @@ enum Command {
     /// Run a scenario in real time as three processes (master, slave, channel emulator) over
     /// Zenoh on loopback, then write the merged logs, timing and channel figures.
     Run(run_cmd::RunArgs),
+    /// Merge the logs of a distributed run started by hand (three terminals, compose) into
+    /// trajectory.csv, summary.json and figures.
+    Collect(run_cmd::CollectArgs),
+    /// Succeed if an address accepts TCP connections (compose healthchecks).
+    #[command(hide = true)]
+    Healthcheck(run_cmd::HealthcheckArgs),
     /// Render the figures of a run folder (PNG and SVG in DIR/plots/).
     Report(report::ReportArgs),
     /// Reproduce Section 4 of the paper: eight cases, their figures and REPORT.md.
@@ -49,6 +55,8 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim_cmd::run(args),
         Command::Run(args) => run_cmd::run(args),
         Command::Report(args) => report::run(args),
+        Command::Collect(args) => run_cmd::collect(args),
+        Command::Healthcheck(args) => run_cmd::healthcheck(args),
         Command::Paper(args) => paper::run(args),
         Command::Master(args) => {
             net::node::init_logging();

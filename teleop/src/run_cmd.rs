@@ -271,8 +271,8 @@ pub struct RunSummary {
     pub channel: ChannelSummary,
     /// Against `teleop sim --delay-model sampled`.
     pub offline_comparison: OfflineComparison,
-    /// Wall-clock time of the run, s.
-    pub wall_time_s: f64,
+    /// Wall-clock time of the run as `teleop run` saw it, s (null when collected afterwards).
+    pub wall_time_s: Option<f64>,
     /// Session name used.
     pub session: String,
     /// Where it came from.
@@ -356,7 +356,7 @@ pub fn summarize(
     dir: &Path,
     loaded: &LoadedScenario,
     session: &str,
-    wall_time_s: f64,
+    wall_time_s: Option<f64>,
 ) -> Result<(RunSummary, Vec<TrajectoryRow>)> {
     let sc = &loaded.scenario;
     let m_rows = read_rows(&dir.join("master.csv"))?;
@@ -431,8 +431,11 @@ pub fn run(args: RunArgs) -> Result<()> {
 
 fn print_run_summary(s: &RunSummary) {
     println!(
-        "{} (slave gravity {}, distributed over Zenoh): {:.1} s wall time",
-        s.scenario, s.slave_gravity, s.wall_time_s
+        "{} (slave gravity {}, distributed over Zenoh){}",
+        s.scenario,
+        s.slave_gravity,
+        s.wall_time_s
+            .map_or(String::new(), |w| format!(": {w:.1} s wall time"))
     );
     output::print_metrics(&s.metrics);
     for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
@@ -476,7 +479,7 @@ pub fn run_to_dir(
         &stop,
     )?;
     let wall_time_s = started.elapsed().as_secs_f64();
-    let (summary, rows) = summarize(dir, loaded, session, wall_time_s)?;
+    let (summary, rows) = summarize(dir, loaded, session, Some(wall_time_s))?;
     trajectory::write(&dir.join("trajectory.csv"), &rows)?;
     output::write_json_atomic(&dir.join("summary.json"), &summary)?;
     Ok(summary)
@@ -492,4 +495,73 @@ pub fn fresh_session() -> String {
             .map(|d| d.as_millis())
             .unwrap_or(0)
     )
+}
+
+/// Arguments of `teleop collect`.
+#[derive(Debug, clap::Args)]
+pub struct CollectArgs {
+    /// The folder the three programs wrote into (`--out` of each).
+    pub dir: PathBuf,
+    /// Do not render the figures.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// `teleop collect DIR`: merge the logs of a distributed run started by hand or by compose
+/// into `trajectory.csv` and `summary.json` (and figures). Fails if any program did not
+/// complete.
+pub fn collect(args: CollectArgs) -> Result<()> {
+    let dir = &args.dir;
+    let scenario_path = dir.join("scenario.toml");
+    if !scenario_path.exists() {
+        return Err(net::exit::BadInput(format!(
+            "{}: no scenario.toml: is this the --out folder of a channel emulator?",
+            dir.display()
+        ))
+        .into());
+    }
+    let loaded = ScenarioArgs {
+        scenario: Some(scenario_path),
+        set: Vec::new(),
+    }
+    .load()?;
+    let channel: ChannelReport = read_report(&dir.join("channel.json"))?;
+    let (summary, rows) = summarize(dir, &loaded, &channel.session, None)?;
+    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    print_run_summary(&summary);
+    if !args.no_plots {
+        crate::report::render(dir)?;
+    }
+    println!("  wrote {}", dir.display());
+    if !summary.completed {
+        bail!(
+            "the run did not complete: see master.json, slave.json and channel.json in {}",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// Arguments of `teleop healthcheck`.
+#[derive(Debug, clap::Args)]
+pub struct HealthcheckArgs {
+    /// Address that must accept a TCP connection, e.g. `127.0.0.1:7447`.
+    #[arg(long)]
+    pub tcp: String,
+}
+
+/// `teleop healthcheck --tcp ADDR`: succeed if `ADDR` accepts a TCP connection within 1 s (the
+/// compose healthcheck of the channel emulator; images have no shell).
+pub fn healthcheck(args: HealthcheckArgs) -> Result<()> {
+    use std::net::ToSocketAddrs;
+    let addr = args
+        .tcp
+        .to_socket_addrs()
+        .map_err(|e| net::exit::BadInput(format!("--tcp {}: {e}", args.tcp)))?
+        .next()
+        .ok_or_else(|| net::exit::BadInput(format!("--tcp {}: no address", args.tcp)))?;
+    std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(1))
+        .with_context(|| format!("connecting to {addr}"))?;
+    Ok(())
 }

@@ -5,18 +5,37 @@ use std::process::Command;
 
 #[test]
 fn help_lists_the_public_subcommands_and_hides_the_roles() {
-    let out = Command::new(env!("CARGO_BIN_EXE_teleop")).arg("--help").output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_teleop"))
+        .arg("--help")
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let help = String::from_utf8_lossy(&out.stdout);
     for cmd in ["sim", "run", "report", "paper"] {
-        assert!(help.contains(&format!("  {cmd} ")), "--help lacks {cmd}:\n{help}");
+        assert!(
+            help.contains(&format!("  {cmd} ")),
+            "--help lacks {cmd}:\n{help}"
+        );
     }
     for hidden in ["master", "slave", "channel-emulator"] {
-        assert!(!help.contains(&format!("  {hidden} ")), "--help shows the internal role {hidden}");
+        assert!(
+            !help.contains(&format!("  {hidden} ")),
+            "--help shows the internal role {hidden}"
+        );
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_teleop")).args(["sim", "--help"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_teleop"))
+        .args(["sim", "--help"])
+        .output()
+        .unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
-    for flag in ["--scenario", "--set", "--delay-model", "--out", "--log-every", "--no-plots"] {
+    for flag in [
+        "--scenario",
+        "--set",
+        "--delay-model",
+        "--out",
+        "--log-every",
+        "--no-plots",
+    ] {
         assert!(help.contains(flag), "sim --help lacks {flag}");
     }
 }

@@ -32,7 +32,8 @@ pub fn teleop_bin() -> PathBuf {
         if !bin.exists() {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = Command::new(cargo);
-            cmd.current_dir(workspace()).args(["build", "-p", "teleop", "--bin", "teleop"]);
+            cmd.current_dir(workspace())
+                .args(["build", "-p", "teleop", "--bin", "teleop"]);
             if profile_dir.file_name().is_some_and(|n| n == "release") {
                 cmd.arg("--release");
             }
@@ -112,4 +113,41 @@ pub fn assert_success(out: &Output) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The acceptance criteria of a distributed run of the paper scenario, judged from its
+/// `summary.json`: the same for `teleop run` and for compose.
+pub fn assert_paper_run_criteria(s: &serde_json::Value) {
+    assert_eq!(s["completed"], true);
+    // Same system as offline: within 5 mm at every logged step, RMS within 5 %.
+    let dev = num(s, "offline_comparison.max_deviation_m");
+    assert!(
+        dev <= 0.005,
+        "max deviation from the offline sampled run {dev} m"
+    );
+    let ratio = num(s, "offline_comparison.rms_error_ratio");
+    assert!((ratio - 1.0).abs() <= 0.05, "RMS ratio {ratio}");
+    for dir in ["master_to_slave", "slave_to_master"] {
+        // Delays follow Tm(t) and Ts(t), as measured by the receiving arms.
+        let p50 = num(s, &format!("channel.{dir}.e2e_error_p50_us"));
+        let p99 = num(s, &format!("channel.{dir}.e2e_error_p99_us"));
+        assert!(
+            p50.abs() <= 1000.0,
+            "{dir}: median end-to-end error {p50} us"
+        );
+        assert!(p99 <= 20_000.0, "{dir}: p99 end-to-end error {p99} us");
+        // No loss configured: nothing dropped, everything due within the run arrived (a few
+        // samples due in the final milliseconds may race the receiver's last tick).
+        assert_eq!(num(s, &format!("channel.{dir}.dropped")), 0.0, "{dir}");
+        let due = num(s, &format!("channel.{dir}.due_within_run"));
+        let got = num(s, &format!("channel.{dir}.received"));
+        assert!(
+            got >= due - 25.0 && got <= due + 25.0,
+            "{dir}: received {got} of {due} due"
+        );
+    }
+    // Each arm completed exactly duration / dt ticks.
+    for arm in ["master", "slave"] {
+        assert_eq!(num(s, &format!("timing.{arm}.ticks")), 20_000.0, "{arm}");
+    }
 }

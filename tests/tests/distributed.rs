@@ -6,7 +6,7 @@
 //! Each test uses its own session name and port (`teleop run` picks them), so they may run in
 //! parallel.
 
-use tests::{assert_success, csv_numbers, json, num, scratch, teleop};
+use tests::{assert_paper_run_criteria, assert_success, csv_numbers, json, num, scratch, teleop};
 
 #[test]
 fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
@@ -15,40 +15,7 @@ fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
     assert_success(&out);
     let s = json(&dir.join("summary.json"));
     println!("{}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(s["completed"], true);
-
-    // Same system as offline: within 5 mm at every logged step, RMS within 5 %.
-    let dev = num(&s, "offline_comparison.max_deviation_m");
-    assert!(
-        dev <= 0.005,
-        "max deviation from the offline sampled run {dev} m"
-    );
-    let ratio = num(&s, "offline_comparison.rms_error_ratio");
-    assert!((ratio - 1.0).abs() <= 0.05, "RMS ratio {ratio}");
-
-    // Delays follow Tm(t) and Ts(t), as measured by the receiving arms.
-    for dir_name in ["master_to_slave", "slave_to_master"] {
-        let p50 = num(&s, &format!("channel.{dir_name}.e2e_error_p50_us"));
-        let p99 = num(&s, &format!("channel.{dir_name}.e2e_error_p99_us"));
-        assert!(
-            p50.abs() <= 1000.0,
-            "{dir_name}: median end-to-end error {p50} us"
-        );
-        assert!(p99 <= 20_000.0, "{dir_name}: p99 end-to-end error {p99} us");
-        // No loss configured: nothing dropped, everything due within the run arrived (the last
-        // few samples due in the final milliseconds may race the receiver's last tick).
-        assert_eq!(num(&s, &format!("channel.{dir_name}.dropped")), 0.0);
-        let due = num(&s, &format!("channel.{dir_name}.due_within_run"));
-        let got = num(&s, &format!("channel.{dir_name}.received"));
-        assert!(
-            got >= due - 25.0 && got <= due + 25.0,
-            "{dir_name}: received {got} of {due} due"
-        );
-    }
-    // Each arm completed exactly duration / dt ticks.
-    for arm in ["master", "slave"] {
-        assert_eq!(num(&s, &format!("timing.{arm}.ticks")), 20_000.0, "{arm}");
-    }
+    assert_paper_run_criteria(&s);
 
     // The delays the emulator applied, from its own log: published - (epoch + t_send) follows
     // the nominal T(t_send) (median within 1 ms, all but 1 % within 20 ms).

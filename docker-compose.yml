@@ -1,0 +1,59 @@
+# The three programs as containers on a private network, plus a one-shot collector.
+#
+#   docker/build.sh                                  # once: build the teleop image
+#   docker-compose run --rm report                   # run, collect, exit with the run's status
+#   SCENARIO=mars docker-compose run --rm report     # another file of scenarios/
+#
+# Results land in ./runs/<scenario>/ (summary.json, trajectory.csv, plots/). The arms wait for
+# the channel emulator's healthcheck, then for its start announcement (the programs' own
+# coordinated start); nothing sleeps. Clean up with `docker-compose down`.
+version: "2.4"
+
+x-teleop: &teleop
+  image: ${TELEOP_IMAGE:-teleop:local}
+  networks: [teleop]
+  volumes:
+    - ./scenarios:/scenarios:ro
+    - ${RUNS_DIR:-./runs}/${SCENARIO:-paper}:/out
+
+services:
+  channel-emulator:
+    <<: *teleop
+    command: ["channel-emulator", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
+              "--session", "compose", "--listen", "tcp/0.0.0.0:7447", "--out", "/out"]
+    healthcheck:
+      test: ["CMD", "/usr/local/bin/teleop", "healthcheck", "--tcp", "127.0.0.1:7447"]
+      interval: 1s
+      timeout: 2s
+      retries: 30
+
+  slave:
+    <<: *teleop
+    command: ["slave", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
+              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out"]
+    depends_on:
+      channel-emulator:
+        condition: service_healthy
+
+  master:
+    <<: *teleop
+    command: ["master", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
+              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out"]
+    depends_on:
+      channel-emulator:
+        condition: service_healthy
+
+  report:
+    <<: *teleop
+    command: ["collect", "/out"]
+    depends_on:
+      master:
+        condition: service_completed_successfully
+      slave:
+        condition: service_completed_successfully
+      channel-emulator:
+        condition: service_completed_successfully
+
+networks:
+  teleop:
+    internal: true
