@@ -8,7 +8,7 @@
 //! from outside, through a closure the caller chooses: a held network sample, or the
 //! continuous-delay history.
 
-use crate::arm::ArmParams;
+use crate::arm::{ArmParams, Frame};
 use crate::controller::ControllerHalf;
 use crate::operator::Operator;
 use crate::rk4;
@@ -85,13 +85,26 @@ impl ArmSide {
     #[inline]
     pub fn derivative_with(&self, y: &StateVector, x_remote_m: Vec2, f_h0_n: Vec2) -> StateVector {
         let s = SideState(*y);
-        let (qd, a_hat) = (s.qd_rad_s(), s.a_hat());
-        let f = self.controller.kinematics.frame(s.q_rad(), qd);
-        let u = self.controller.joint_torque(&f, a_hat, x_remote_m);
+        let f = self.controller.kinematics.frame(s.q_rad(), s.qd_rad_s());
+        self.derivative_at(&f, s.a_hat(), x_remote_m, f_h0_n)
+    }
+
+    /// The derivative at a precomputed frame of the state (the caller may need the frame's
+    /// position first, e.g. to read a continuous-delay history).
+    #[inline]
+    pub fn derivative_at(
+        &self,
+        f: &Frame,
+        a_hat: Vec2,
+        x_remote_m: Vec2,
+        f_h0_n: Vec2,
+    ) -> StateVector {
+        let qd = f.qd_rad_s;
+        let u = self.controller.joint_torque(f, a_hat, x_remote_m);
         // The force the hand applies to the arm is -F_h (1).
         let f_ext = -self.operator.force_with(f_h0_n, f.x_m, f.xd_m_s);
-        let qdd = self.arm.acceleration_at(&f, u, f_ext);
-        let a_rate = self.controller.a_hat_rate(&f, a_hat, x_remote_m);
+        let qdd = self.arm.acceleration_at(f, u, f_ext);
+        let a_rate = self.controller.a_hat_rate(f, a_hat, x_remote_m);
         StateVector::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], a_rate[0], a_rate[1]])
     }
 

@@ -314,17 +314,16 @@ fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         let ff_s = times.map(|t| slave.operator.feedforward_n(t));
         let y = rk4::step_indexed(
             |k, t_stage, y: &SVector<f64, 12>| {
-                let ym = y.fixed_rows::<6>(0).into_owned();
-                let ys = y.fixed_rows::<6>(6).into_owned();
-                let xm_stage = km.forward(Vec2::new(ym[0], ym[1]));
-                let xs_stage = ks.forward(Vec2::new(ys[0], ys[1]));
-                let rm = hs.read(t_stage - ts[k], t_stage, xs_stage);
-                let rs = hm.read(t_stage - tm[k], t_stage, xm_stage);
+                let v = |i: usize| Vec2::new(y[i], y[i + 1]);
+                let fm = km.frame(v(0), v(2));
+                let fs = ks.frame(v(6), v(8));
+                let rm = hs.read(t_stage - ts[k], t_stage, fs.x_m);
+                let rs = hm.read(t_stage - tm[k], t_stage, fm.x_m);
                 let mut dy = SVector::<f64, 12>::zeros();
                 dy.fixed_rows_mut::<6>(0)
-                    .copy_from(&master.derivative_with(&ym, rm, ff_m[k]));
+                    .copy_from(&master.derivative_at(&fm, v(4), rm, ff_m[k]));
                 dy.fixed_rows_mut::<6>(6)
-                    .copy_from(&slave.derivative_with(&ys, rs, ff_s[k]));
+                    .copy_from(&slave.derivative_at(&fs, v(10), rs, ff_s[k]));
                 dy
             },
             t,
