@@ -25,7 +25,7 @@ use net::stats::{spread, Spread};
 use net::wire::{decode, StartMsg, StateMsg};
 use policy::{Direction, Fate};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -102,6 +102,8 @@ fn direction_name(from: Side) -> &'static str {
 
 struct Queued {
     from: Side,
+    /// Where to republish: `teleop/<session>/<stream>/state/delayed`.
+    out_key: Arc<str>,
     seq: u64,
     t_send_s: f64,
     nominal_delay_s: f64,
@@ -111,7 +113,11 @@ struct Queued {
 
 struct State {
     line: DelayLine<Queued>,
-    directions: [Direction; 2],
+    /// One channel policy per stream (`master`, `slave`, or load-test streams `master-7`...).
+    streams: HashMap<Arc<str>, (Direction, Arc<str>)>,
+    tm: common::delay::DelayProfile,
+    ts: common::delay::DelayProfile,
+    channel: common::scenario::ChannelConfig,
     records: Vec<ChannelRecord>,
     received: [u64; 2],
     rejected: BTreeMap<&'static str, u64>,
@@ -129,26 +135,62 @@ fn index(side: Side) -> usize {
     }
 }
 
+/// Which arm a stream belongs to, from its name: `master`, `master-<n>` (load tests) or the
+/// same for `slave`.
+fn stream_side(name: &str) -> Option<Side> {
+    let side = |prefix: &str| {
+        name == prefix
+            || name
+                .strip_prefix(prefix)
+                .is_some_and(|r| r.starts_with('-'))
+    };
+    if side("master") {
+        Some(Side::Master)
+    } else if side("slave") {
+        Some(Side::Slave)
+    } else {
+        None
+    }
+}
+
 impl Shared {
-    /// A raw sample arrived from `from`.
-    fn arrive(&self, from: Side, payload: &[u8], session: &str, epoch_unix_ns: u64) {
+    /// A raw sample arrived on `teleop/<session>/<stream>/state`.
+    fn arrive(&self, keys: &Keys, stream: &str, payload: &[u8], session: &str, epoch_unix_ns: u64) {
+        // Decode outside the lock: it is the costly part and needs no shared state.
+        let decoded = decode::<StateMsg>(payload);
         let Ok(mut st) = self.state.lock() else {
             return;
         };
-        let msg: StateMsg = match decode(payload) {
+        let msg = match decoded {
             Ok(m) => m,
             Err(e) => {
                 *st.rejected.entry(e.reason()).or_default() += 1;
                 return;
             }
         };
+        let Some(from) = stream_side(stream) else {
+            *st.rejected.entry("stream").or_default() += 1;
+            return;
+        };
         if msg.session != session {
             *st.rejected.entry("session").or_default() += 1;
             return;
         }
         st.received[index(from)] += 1;
-        let fate = st.directions[index(from)].fate(msg.t_send_s);
-        match fate {
+        let st = &mut *st;
+        let n = st.streams.len() as u64;
+        let (direction, out_key) = st.streams.entry(Arc::from(stream)).or_insert_with(|| {
+            let delay = match from {
+                Side::Master => st.tm.clone(),
+                Side::Slave => st.ts.clone(),
+            };
+            (
+                Direction::new(delay, st.channel, n + 1),
+                Arc::from(format!("{}/{stream}/state/delayed", keys.root())),
+            )
+        });
+        let out_key = out_key.clone();
+        match direction.fate(msg.t_send_s) {
             Fate::Drop { nominal_delay_s } => st.records.push(ChannelRecord {
                 direction: direction_name(from),
                 seq: msg.seq,
@@ -169,6 +211,7 @@ impl Shared {
                     msg.seq,
                     Queued {
                         from,
+                        out_key,
                         seq: msg.seq,
                         t_send_s: msg.t_send_s,
                         nominal_delay_s,
@@ -176,7 +219,6 @@ impl Shared {
                         payload: payload.to_vec(),
                     },
                 );
-                drop(st);
                 self.wake.notify_one();
             }
         }
@@ -201,16 +243,6 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring liveliness: {e}"))?;
 
-    let delayed_pub = |side: Side| {
-        session
-            .declare_publisher(keys.delayed(side))
-            .express(true)
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
-            .wait()
-            .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.delayed(side)))
-    };
-    let publishers = [delayed_pub(Side::Master)?, delayed_pub(Side::Slave)?];
     let start_pub = session
         .declare_publisher(keys.start())
         .wait()
@@ -234,28 +266,41 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let shared = Arc::new(Shared {
         state: Mutex::new(State {
             line: DelayLine::new(),
-            directions: [
-                Direction::new(sc.tm.clone(), sc.channel, 1),
-                Direction::new(sc.ts.clone(), sc.channel, 2),
-            ],
+            streams: HashMap::new(),
+            tm: sc.tm.clone(),
+            ts: sc.ts.clone(),
+            channel: sc.channel,
             records: Vec::with_capacity(2 * sc.steps as usize + 16),
             received: [0, 0],
             rejected: BTreeMap::new(),
         }),
         wake: Condvar::new(),
     });
-    let subscribe = |from: Side| {
+    // Every stream's raw state: the arms' `master` and `slave`, and a load test's many.
+    let _sub = {
         let shared = shared.clone();
         let name = args.session.clone();
+        let stream_keys = keys.clone();
+        let prefix = format!("{}/", keys.root());
         session
-            .declare_subscriber(keys.state(from))
+            .declare_subscriber(keys.all_states())
             .callback(move |sample| {
-                shared.arrive(from, &sample.payload().to_bytes(), &name, epoch);
+                let key = sample.key_expr().as_str();
+                let stream = key
+                    .strip_prefix(&prefix)
+                    .and_then(|k| k.strip_suffix("/state"))
+                    .unwrap_or_default();
+                shared.arrive(
+                    &stream_keys,
+                    stream,
+                    &sample.payload().to_bytes(),
+                    &name,
+                    epoch,
+                );
             })
             .wait()
-            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.state(from)))
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_states()))?
     };
-    let _subs = [subscribe(Side::Master)?, subscribe(Side::Slave)?];
 
     // Announcer and presence watcher: a thread that repeats the start and notices when the
     // arms are gone. It flags `finished` for the scheduler.
@@ -298,7 +343,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         })
     };
 
-    schedule(&shared, &publishers, clock.as_ref(), &finished);
+    schedule(&shared, &session, clock.as_ref(), &finished);
     let reason = watcher
         .join()
         .unwrap_or(Some("the watcher thread panicked".into()));
@@ -324,13 +369,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
 }
 
 /// The scheduler loop: publish each queued sample at its due time.
-fn schedule(
-    shared: &Shared,
-    publishers: &[zenoh::pubsub::Publisher<'_>; 2],
-    clock: &dyn Clock,
-    finished: &StopFlag,
-) {
+fn schedule(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finished: &StopFlag) {
     clock.prepare_thread();
+    // One express publisher per output stream, declared on first use.
+    let mut publishers: HashMap<Arc<str>, zenoh::pubsub::Publisher<'static>> = HashMap::new();
     let mut st = shared.state.lock().expect("state lock");
     loop {
         if finished.raised() {
@@ -354,7 +396,22 @@ fn schedule(
         let (_, _, item) = st.line.pop_due(f64::INFINITY).expect("non-empty");
         drop(st);
         clock.sleep_until(item.due_unix_ns);
-        let res = publishers[index(item.from)].put(item.payload).wait();
+        let publisher = match publishers.entry(item.out_key.clone()) {
+            std::collections::hash_map::Entry::Occupied(e) => Some(e.into_mut()),
+            std::collections::hash_map::Entry::Vacant(v) => session
+                .declare_publisher(item.out_key.to_string())
+                .express(true)
+                .congestion_control(CongestionControl::Block)
+                .priority(Priority::RealTime)
+                .wait()
+                .map_err(|e| tracing::warn!("channel-emulator: declaring {}: {e}", item.out_key))
+                .ok()
+                .map(|p| v.insert(p)),
+        };
+        let res = match publisher {
+            Some(p) => p.put(item.payload).wait(),
+            None => Ok(()),
+        };
         let published = clock.now_unix_ns();
         st = shared.state.lock().expect("state lock");
         if let Err(e) = res {
@@ -402,20 +459,7 @@ fn report(st: &State, session: &str, epoch: u64, reason: Option<String>) -> Chan
             .iter()
             .map(|(k, v)| (k.to_string(), *v))
             .collect(),
-        cpu_time_s: cpu_time_s(),
-    }
-}
-
-/// CPU time of this process so far (user + system), s.
-pub fn cpu_time_s() -> f64 {
-    // SAFETY: getrusage fills the struct we pass and nothing else.
-    unsafe {
-        let mut ru: libc::rusage = std::mem::zeroed();
-        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) != 0 {
-            return 0.0;
-        }
-        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-        tv(ru.ru_utime) + tv(ru.ru_stime)
+        cpu_time_s: net::stats::cpu_time_s(),
     }
 }
 

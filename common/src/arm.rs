@@ -64,8 +64,8 @@ impl Pose {
     /// The pose of joint angles `q`, rad.
     #[inline]
     pub fn new(q: Vec2) -> Pose {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
+        let (s1, c1) = crate::trig::sin_cos(q[0]);
+        let (s2, c2) = crate::trig::sin_cos(q[1]);
         Pose {
             s1,
             c1,

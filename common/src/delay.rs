@@ -42,7 +42,7 @@ impl DelayProfile {
                 amplitude_s,
                 omega_rad_s,
                 phase_rad,
-            } => offset_s + amplitude_s * (omega_rad_s * t_s + phase_rad).sin(),
+            } => offset_s + amplitude_s * crate::trig::sin(omega_rad_s * t_s + phase_rad),
             DelayProfile::Trace { points } => interpolate(points, t_s),
         }
     }

@@ -19,6 +19,7 @@ pub mod rk4;
 pub mod scenario;
 pub mod side;
 pub mod sim;
+pub mod trig;
 
 /// A task-space or joint-space 2-vector (m, m/s, rad, rad/s, N or N m depending on the name).
 pub type Vec2 = nalgebra::Vector2<f64>;

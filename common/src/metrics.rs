@@ -179,3 +179,24 @@ mod tests {
         assert_eq!(s.final_m, [2.0, 0.0]);
     }
 }
+
+/// Peak end-effector speed of either arm over `[from_s, to_s]`, m/s.
+pub fn peak_speed_m_s(rows: &[crate::sim::TrajectoryRow], from_s: f64, to_s: f64) -> f64 {
+    rows.iter()
+        .filter(|r| r.t_s >= from_s - 1e-9 && r.t_s <= to_s + 1e-9)
+        .map(|r| r.v_m.norm().max(r.v_s.norm()))
+        .fold(0.0, f64::max)
+}
+
+/// The empirical stability test of a sweep: the speed envelope of the last 5 s against the
+/// 5 s before, `peak(last 5 s) / peak(previous 5 s)`. A decaying (stable) run gives < 1, a
+/// growing oscillation > 1.
+pub fn speed_growth(rows: &[crate::sim::TrajectoryRow], duration_s: f64) -> (f64, f64) {
+    let last = peak_speed_m_s(rows, duration_s - LAST_WINDOW_S, duration_s);
+    let before = peak_speed_m_s(
+        rows,
+        duration_s - 2.0 * LAST_WINDOW_S,
+        duration_s - LAST_WINDOW_S,
+    );
+    (last, if before > 0.0 { last / before } else { 0.0 })
+}

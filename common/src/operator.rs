@@ -111,7 +111,7 @@ impl Operator {
                 active_s,
                 ramp_s,
             } => {
-                let (s, c) = (omega_rad_s * t_s).sin_cos();
+                let (s, c) = crate::trig::sin_cos(omega_rad_s * t_s);
                 amplitude_n * envelope(t_s, active_s, ramp_s) * Vec2::new(s, c)
             }
             Operator::Constant {
@@ -145,7 +145,7 @@ impl Operator {
 }
 
 fn target(center_m: Vec2, radius_m: f64, omega_rad_s: f64, t_s: f64) -> Vec2 {
-    let (s, c) = (omega_rad_s * t_s).sin_cos();
+    let (s, c) = crate::trig::sin_cos(omega_rad_s * t_s);
     center_m + radius_m * Vec2::new(c, s)
 }
 

@@ -90,6 +90,8 @@ pub struct ArmReport {
     pub inbox: InboxReport,
     /// Samples published.
     pub published: u64,
+    /// CPU time of the process, s (user + system).
+    pub cpu_time_s: f64,
 }
 
 /// Run one arm until the scenario ends (or a signal stops it), writing `<side>.csv` and
@@ -245,6 +247,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         },
         inbox: inbox.lock().expect("inbox lock").report(),
         published,
+        cpu_time_s: crate::stats::cpu_time_s(),
     };
     write_rows(&args.out.join(format!("{}.csv", side.name())), &rows)?;
     write_report(&args.out.join(format!("{}.json", side.name())), &report)?;

@@ -149,6 +149,14 @@ impl Keys {
     pub fn delayed(&self, side: common::Side) -> String {
         format!("{}/{}/state/delayed", self.root, side.name())
     }
+    /// Every stream's raw state (`teleop/<session>/*/state`).
+    pub fn all_states(&self) -> String {
+        format!("{}/*/state", self.root)
+    }
+    /// `teleop/<session>`.
+    pub fn root(&self) -> &str {
+        &self.root
+    }
     /// Where the emulator announces t = 0.
     pub fn start(&self) -> String {
         format!("{}/start", self.root)

@@ -9,6 +9,9 @@ pub struct Spread {
     pub p99: f64,
     /// Largest value.
     pub max: f64,
+    /// Smallest value.
+    #[serde(default, skip_serializing)]
+    pub min_value: f64,
 }
 
 /// Median, p99 and max of `values` (nearest-rank), zeros when empty.
@@ -24,6 +27,20 @@ pub fn spread(values: &mut [f64]) -> Spread {
         p50: rank(0.50),
         p99: rank(0.99),
         max: values[values.len() - 1],
+        min_value: values[0],
+    }
+}
+
+/// CPU time of this process so far (user + system), s.
+pub fn cpu_time_s() -> f64 {
+    // SAFETY: getrusage fills the struct we pass and nothing else.
+    unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) != 0 {
+            return 0.0;
+        }
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        tv(ru.ru_utime) + tv(ru.ru_stime)
     }
 }
 

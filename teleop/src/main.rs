@@ -2,12 +2,14 @@
 //! code, writes run folders, maps errors to exit codes (0 success, 2 bad input, 1 failure).
 //! No physics here: that is `common`'s.
 
+mod bench;
 mod output;
 mod paper;
 mod progress;
 mod report;
 mod run_cmd;
 mod sim_cmd;
+mod sweep;
 mod trajectory;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +30,11 @@ enum Command {
     /// Run a scenario in real time as three processes (master, slave, channel emulator) over
     /// Zenoh on loopback, then write the merged logs, timing and channel figures.
     Run(run_cmd::RunArgs),
+    /// Run a grid of master gains (Km, Bm) offline on all cores and map the empirical
+    /// stability region against condition (11).
+    Sweep(sweep::SweepArgs),
+    /// Benchmarks: the offline simulator, the real-time loops, the channel emulator.
+    Bench(bench::BenchArgs),
     /// Merge the logs of a distributed run started by hand (three terminals, compose) into
     /// trajectory.csv, summary.json and figures.
     Collect(run_cmd::CollectArgs),
@@ -58,6 +65,8 @@ fn main() -> ExitCode {
         Command::Collect(args) => run_cmd::collect(args),
         Command::Healthcheck(args) => run_cmd::healthcheck(args),
         Command::Paper(args) => paper::run(args),
+        Command::Sweep(args) => sweep::run(args),
+        Command::Bench(args) => bench::run(args),
         Command::Master(args) => {
             net::node::init_logging();
             master::run(args)

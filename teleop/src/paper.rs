@@ -184,7 +184,13 @@ pub fn run(args: PaperArgs) -> Result<()> {
         for (row, (_, loaded)) in rows.iter_mut().zip(&cases) {
             let dir = args.out.join(format!("{}-distributed", row.case.id));
             println!("distributed: {} ...", row.case.id);
-            let s = run_cmd::run_to_dir(loaded, &dir, &run_cmd::fresh_session(), 30.0)?;
+            let s = run_cmd::run_to_dir(
+                loaded,
+                &dir,
+                &run_cmd::fresh_session(),
+                30.0,
+                Default::default(),
+            )?;
             report::render(&dir)?;
             row.distributed = Some((
                 s.offline_comparison.max_deviation_m,

@@ -43,14 +43,21 @@ fn register_font() {
 
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Kind {
+pub enum Kind {
+    /// A 2 px line.
     Line,
+    /// A 1 px line.
     Thin,
+    /// Small dots (dense samples).
     Points,
+    /// Large dots (grid points).
+    BigPoints,
+    /// Histogram bars.
     Bars,
 }
 
-struct Series {
+/// One series of a panel.
+pub struct Series {
     name: String,
     color: RGBColor,
     kind: Kind,
@@ -59,11 +66,37 @@ struct Series {
     bar_width: f64,
 }
 
-struct Panel {
+impl Series {
+    /// A series of points drawn as `kind`.
+    pub fn new(name: &str, color: RGBColor, kind: Kind, points: Vec<(f64, f64)>) -> Series {
+        Series {
+            name: name.to_string(),
+            color,
+            kind,
+            points,
+            bar_width: 0.0,
+        }
+    }
+}
+
+/// One chart of a figure.
+pub struct Panel {
     caption: String,
     x_label: String,
     y_label: String,
     series: Vec<Series>,
+}
+
+impl Panel {
+    /// A panel with its axes.
+    pub fn new(caption: &str, x_label: &str, y_label: &str, series: Vec<Series>) -> Panel {
+        Panel {
+            caption: caption.to_string(),
+            x_label: x_label.to_string(),
+            y_label: y_label.to_string(),
+            series,
+        }
+    }
 }
 
 /// One figure: a title and panels stacked vertically.
@@ -74,12 +107,23 @@ pub struct Figure {
     panels: Vec<Panel>,
 }
 
-const BLUE: RGBColor = RGBColor(31, 119, 180);
-const ORANGE: RGBColor = RGBColor(255, 127, 14);
-const GREEN: RGBColor = RGBColor(44, 160, 44);
-const RED: RGBColor = RGBColor(214, 39, 40);
-const PURPLE: RGBColor = RGBColor(148, 103, 189);
-const GREY: RGBColor = RGBColor(90, 90, 90);
+impl Figure {
+    /// A figure named `name` (the file stem).
+    pub fn new(name: &str, title: String, panels: Vec<Panel>) -> Figure {
+        Figure {
+            name: name.to_string(),
+            title,
+            panels,
+        }
+    }
+}
+
+pub const BLUE: RGBColor = RGBColor(31, 119, 180);
+pub const ORANGE: RGBColor = RGBColor(255, 127, 14);
+pub const GREEN: RGBColor = RGBColor(44, 160, 44);
+pub const RED: RGBColor = RGBColor(214, 39, 40);
+pub const PURPLE: RGBColor = RGBColor(148, 103, 189);
+pub const GREY: RGBColor = RGBColor(90, 90, 90);
 
 fn line(name: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
     Series {
@@ -184,14 +228,17 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
                         color.stroke_width(if s.kind == Kind::Line { 2 } else { 1 }),
                     ))
                     .map_err(plot_err)?,
-                Kind::Points => chart
-                    .draw_series(
-                        s.points
-                            .iter()
-                            .filter(|p| p.0.is_finite() && p.1.is_finite())
-                            .map(|&p| Circle::new(p, 1, color.filled())),
-                    )
-                    .map_err(plot_err)?,
+                Kind::Points | Kind::BigPoints => {
+                    let r = if s.kind == Kind::Points { 1 } else { 5 };
+                    chart
+                        .draw_series(
+                            s.points
+                                .iter()
+                                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                                .map(move |&p| Circle::new(p, r, color.filled())),
+                        )
+                        .map_err(plot_err)?
+                }
                 Kind::Bars => chart
                     .draw_series(s.points.iter().map(|&(x, h)| {
                         Rectangle::new([(x, 0.0), (x + s.bar_width, h)], color.mix(0.6).filled())

@@ -12,7 +12,8 @@ use common::metrics::{max_deviation_m, RunMetrics};
 use common::scenario::Scenario;
 use common::sim::{metrics_from_rows, simulate, DelayModel, TrajectoryRow};
 use common::Vec2;
-use net::arm_node::{read_report, read_rows, ArmReport, ArmRow, Timing};
+use net::arm_node::{read_report, read_rows, ArmReport, ArmRow};
+use net::clock::SleepStrategy;
 use net::node::StopFlag;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
 use net::stats::Spread;
@@ -38,6 +39,9 @@ pub struct RunArgs {
     /// Do not render the figures (see `teleop report`).
     #[arg(long)]
     pub no_plots: bool,
+    /// How the three programs wait for their deadlines.
+    #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
+    pub sleep: SleepStrategy,
 }
 
 /// The three roles, in start order.
@@ -90,6 +94,7 @@ pub fn run_children(
     session: &str,
     duration_s: f64,
     start_timeout_s: f64,
+    sleep: SleepStrategy,
     stop: &StopFlag,
 ) -> Result<()> {
     let exe = std::env::current_exe().context("locating the teleop executable")?;
@@ -111,6 +116,12 @@ pub fn run_children(
             .arg(dir)
             .arg("--start-timeout-s")
             .arg(start_timeout_s.to_string())
+            .arg("--sleep")
+            .arg(
+                clap::ValueEnum::to_possible_value(&sleep)
+                    .expect("named")
+                    .get_name(),
+            )
             .arg(if role == "channel-emulator" {
                 "--listen"
             } else {
@@ -199,11 +210,15 @@ pub struct TimingSummary {
     pub lateness_p99_us: f64,
     /// Largest lateness, us.
     pub lateness_max_us: f64,
+    /// CPU time of the arm's process, s.
+    pub cpu_time_s: f64,
 }
 
-impl From<Timing> for TimingSummary {
-    fn from(t: Timing) -> Self {
+impl TimingSummary {
+    fn of(r: &ArmReport) -> Self {
+        let t = r.timing;
         TimingSummary {
+            cpu_time_s: r.cpu_time_s,
             ticks: t.ticks,
             late_ticks: t.late_ticks,
             lateness_p50_us: t.lateness_us.p50,
@@ -380,8 +395,8 @@ pub fn summarize(
         completed: m_rep.completed && s_rep.completed && c_rep.completed,
         metrics,
         timing: TimingPair {
-            master: m_rep.timing.into(),
-            slave: s_rep.timing.into(),
+            master: TimingSummary::of(&m_rep),
+            slave: TimingSummary::of(&s_rep),
         },
         channel: ChannelSummary {
             master_to_slave: direction(
@@ -420,7 +435,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
     );
-    let summary = run_to_dir(&loaded, &dir, &session, args.start_timeout_s)?;
+    let summary = run_to_dir(&loaded, &dir, &session, args.start_timeout_s, args.sleep)?;
     print_run_summary(&summary);
     if !args.no_plots {
         crate::report::render(&dir)?;
@@ -466,6 +481,7 @@ pub fn run_to_dir(
     dir: &Path,
     session: &str,
     start_timeout_s: f64,
+    sleep: SleepStrategy,
 ) -> Result<RunSummary> {
     net::session::Keys::new(session)?;
     output::prepare_dir(dir, loaded)?;
@@ -476,6 +492,7 @@ pub fn run_to_dir(
         session,
         loaded.scenario.duration_s,
         start_timeout_s,
+        sleep,
         &stop,
     )?;
     let wall_time_s = started.elapsed().as_secs_f64();

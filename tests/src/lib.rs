@@ -151,3 +151,12 @@ pub fn assert_paper_run_criteria(s: &serde_json::Value) {
         assert_eq!(num(s, &format!("timing.{arm}.ticks")), 20_000.0, "{arm}");
     }
 }
+
+/// Serialises the tests that run real-time processes within one test binary. They could run
+/// in parallel (each has its own session and port), but two runs of three busy real-time
+/// processes on a 2-core machine starve each other by milliseconds, which is what the timing
+/// criteria measure. Test binaries themselves run one after the other.
+pub fn realtime_guard() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}

@@ -10,6 +10,7 @@ use tests::{assert_paper_run_criteria, assert_success, csv_numbers, json, num, s
 
 #[test]
 fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
+    let _rt = tests::realtime_guard();
     let dir = scratch("distributed-paper");
     let out = teleop(&["run", "--out", dir.to_str().unwrap()]);
     assert_success(&out);
@@ -49,6 +50,7 @@ fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
 
 #[test]
 fn a_lossy_channel_drops_about_what_it_should_and_stays_stable() {
+    let _rt = tests::realtime_guard();
     let dir = scratch("distributed-loss");
     let out = teleop(&[
         "run",

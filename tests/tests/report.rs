@@ -86,6 +86,7 @@ fn sim_renders_every_figure() {
 
 #[test]
 fn distributed_run_renders_its_timing_figures() {
+    let _rt = tests::realtime_guard();
     let dir = scratch("report-run");
     assert_success(&teleop(&[
         "run",

@@ -232,3 +232,49 @@ fn bad_arguments_are_refused_with_exit_code_2() {
     let out = teleop(&["sim", "--set", "slave.arm.l1_m=-0.5"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("slave.arm.l1_m: must be > 0, got -0.5"));
 }
+
+#[test]
+fn sweep_writes_its_grid_and_figure_and_refuses_bad_grids() {
+    let dir = scratch("sweep");
+    let out = teleop(&[
+        "sweep",
+        "--km",
+        "10:2000:3",
+        "--bm",
+        "0.5:60:2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let (header, rows) = csv_numbers(&dir.join("sweep.csv"));
+    assert_eq!(rows.len(), 6);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    // The paper's gains sit inside the grid's corner: (11) holds at Km = 10, Bm = 60 and not at
+    // Km = 2000, and the undamped master (Bm = 0.5) whirls.
+    let text = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    assert!(
+        text.lines().any(|l| l.starts_with("10.0,60.0,true,true")),
+        "{text}"
+    );
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("2000.0,60.0,false,true")),
+        "{text}"
+    );
+    // The undamped master (Bm = 0.5) is not stable; with Bm = 60 every Km of the grid is.
+    let lines: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let (bm, stable) = (col("bm"), col("stable"));
+    for l in &lines {
+        let expect = if l[bm] == "0.5" { "false" } else { "true" };
+        assert_eq!(l[stable], expect, "{l:?}");
+    }
+    assert!(dir.join("stability.png").exists() && dir.join("stability.svg").exists());
+    for bad in ["10:5:3", "a:b:c", "10:20", "10:20:0"] {
+        let out = teleop(&["sweep", "--km", bad, "--out", dir.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2), "--km {bad}");
+    }
+}

@@ -1,0 +1,505 @@
+//! `teleop bench`: the three benchmarks with stated goals, and `BENCHMARKS.md`.
+//!
+//! - `sim`: offline paper runs in process (goal: a 20 s run in under 5 ms), and a 10 x 10
+//!   `(Km, Bm)` sweep against 100 invocations of `teleop sim` (goal: at least 50 times faster).
+//! - `loop`: the arms' tick lateness at 1 kHz and 4 kHz, with the other two programs running,
+//!   for each sleep strategy (goal: p99 <= 1 ms at 1 kHz).
+//! - `channel`: delay accuracy and CPU of one emulator under N synthetic 1 kHz streams (goals:
+//!   p50 <= 0.2 ms, p99 <= 1 ms at 2 streams; 100 streams with p99 <= 1 ms).
+//!
+//! Figures are medians over repeated runs with their spread (min..max); nothing here is
+//! asserted by the test suite.
+
+use crate::run_cmd;
+use crate::sweep;
+use anyhow::{Context, Result};
+use common::scenario::{Scenario, PAPER_TOML};
+use common::sim::{simulate, DelayModel};
+use net::clock::{Clock, SleepStrategy, SystemClock};
+use net::scenario_args::LoadedScenario;
+use net::session::{Keys, Mode, ZenohArgs};
+use net::stats::{spread, Spread};
+use net::wire::{decode, encode, StateMsg};
+use std::fmt::Write as _;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
+
+/// Arguments of `teleop bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub which: Which,
+}
+
+/// Which benchmark.
+#[derive(Debug, clap::Subcommand)]
+pub enum Which {
+    /// Offline simulator and sweep.
+    Sim {
+        /// Repetitions of the paper run per delay model.
+        #[arg(long, default_value_t = 50)]
+        runs: usize,
+    },
+    /// Real-time arm loops (each case is a `teleop run`).
+    Loop {
+        /// Length of each case, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// Channel emulator accuracy and capacity.
+    Channel {
+        /// Stream counts to try, comma-separated.
+        #[arg(long, default_value = "2,10,50,100")]
+        streams: String,
+        /// Length of each case, s.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+    },
+    /// All three, then write the report.
+    All {
+        /// Where to write the report.
+        #[arg(long, default_value = "BENCHMARKS.md")]
+        write: PathBuf,
+    },
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    match args.which {
+        Which::Sim { runs } => {
+            println!("{}", bench_sim(runs)?);
+        }
+        Which::Loop { seconds } => {
+            println!("{}", bench_loop(seconds)?);
+        }
+        Which::Channel { streams, seconds } => {
+            let counts = parse_counts(&streams)?;
+            println!("{}", bench_channel(&counts, seconds)?);
+        }
+        Which::All { write } => {
+            let mut md = String::new();
+            let _ = writeln!(md, "# Benchmarks\n");
+            let _ = writeln!(md, "Refreshed by `cargo run --release -p teleop -- bench all` (about 3 minutes). Each section also runs alone (`teleop bench sim`, `loop`, `channel`). Figures are medians over repetitions with their spread as [min, max]; nothing here is a timed test.\n");
+            let _ = writeln!(md, "Machine: {}\n", machine());
+            md += &bench_sim(50)?;
+            md += &bench_loop(10.0)?;
+            md += &bench_channel(&[2, 10, 50, 100], 5.0)?;
+            md += ANALYSIS;
+            std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
+            println!("{md}\nwrote {}", write.display());
+        }
+    }
+    Ok(())
+}
+
+fn parse_counts(s: &str) -> Result<Vec<usize>> {
+    s.split(',')
+        .map(|c| {
+            c.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| (1..=1000).contains(n))
+                .ok_or_else(|| {
+                    net::exit::BadInput(format!(
+                        "--streams {s:?}: expected counts in 1..=1000 separated by commas"
+                    ))
+                    .into()
+                })
+        })
+        .collect()
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+    format!(
+        "{cores} cores ({cpu}), Linux {}, a shared VM whose virtual CPUs stall now and then",
+        kernel.trim()
+    )
+}
+
+fn ms(s: &Spread) -> String {
+    format!("{:.2} ms [{:.2}, {:.2}]", s.p50, s.min_value, s.max)
+}
+
+/// Wall times in ms of `n` calls of `f`.
+fn time_ms(n: usize, mut f: impl FnMut()) -> Spread {
+    let mut v: Vec<f64> = (0..n)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    spread(&mut v)
+}
+
+fn bench_sim(runs: usize) -> Result<String> {
+    let sc = Scenario::paper();
+    let mut md = String::from("## 1. Offline simulator\n\n");
+    let _ = writeln!(md, "Goal: one 20 s paper run (20 000 RK4 steps of both arms) in under 5 ms; a 10 x 10 (Km, Bm) sweep at least 50 times faster than 100 runs of `teleop sim`.\n");
+    let _ = writeln!(md, "| what | wall time per run | simulated s per wall s |");
+    let _ = writeln!(md, "|---|---|---|");
+    for model in [DelayModel::Continuous, DelayModel::Sampled] {
+        simulate(&sc, model)?; // warm up
+        let t = time_ms(runs, || {
+            std::hint::black_box(simulate(&sc, model).expect("finite"));
+        });
+        let _ = writeln!(
+            md,
+            "| paper run, {} delays ({runs} runs) | {} | {:.0} |",
+            model.name(),
+            ms(&t),
+            sc.duration_s / (t.p50 * 1e-3)
+        );
+    }
+    // The sweep, in process, on all cores.
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let kms: Vec<f64> = (0..10).map(|i| 10.0 + 40.0 * i as f64).collect();
+    let bms: Vec<f64> = (0..10).map(|i| 5.0 + 8.0 * i as f64).collect();
+    let crit = sweep::Criterion {
+        max_growth: 1.0,
+        max_speed_m_s: 1.0,
+    };
+    let sweep_t = time_ms(3, || {
+        std::hint::black_box(sweep::run_grid(&sc, &kms, &bms, crit, threads));
+    });
+    // 100 invocations of `teleop sim`, as a user would script them (default: with figures),
+    // and without figures.
+    let exe = std::env::current_exe()?;
+    let tmp = std::env::temp_dir().join(format!("teleop-bench-{}", std::process::id()));
+    let invoke = |plots: bool| -> Result<f64> {
+        let t = Instant::now();
+        for (i, (k, b)) in bms
+            .iter()
+            .flat_map(|b| kms.iter().map(move |k| (*k, *b)))
+            .enumerate()
+        {
+            let mut cmd = Command::new(&exe);
+            cmd.args([
+                "sim",
+                "--set",
+                &format!("master.controller.k={k:?}"),
+                "--set",
+                &format!("master.controller.b={b:?}"),
+            ])
+            .arg("--out")
+            .arg(tmp.join(format!("p{i}")))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+            if !plots {
+                cmd.arg("--no-plots");
+            }
+            let status = cmd.status()?;
+            anyhow::ensure!(status.success(), "teleop sim failed in the benchmark");
+        }
+        Ok(t.elapsed().as_secs_f64() * 1e3)
+    };
+    let with_plots = invoke(true)?;
+    let without = invoke(false)?;
+    let _ = std::fs::remove_dir_all(&tmp);
+    let _ = writeln!(
+        md,
+        "| 10 x 10 sweep in process on {threads} threads (3 repetitions) | {} for 100 runs | |",
+        ms(&sweep_t)
+    );
+    let _ = writeln!(md, "| 100 x `teleop sim` (with figures, its default) | {with_plots:.0} ms: the sweep is {:.0} times faster | |", with_plots / sweep_t.p50);
+    let _ = writeln!(
+        md,
+        "| 100 x `teleop sim --no-plots` | {without:.0} ms: the sweep is {:.0} times faster | |\n",
+        without / sweep_t.p50
+    );
+    let _ = writeln!(md, "Commands: `cargo bench -p common --bench sim` (criterion, the same run), `teleop bench sim`, `teleop sweep --km 10:370:10 --bm 5:77:10`.\n");
+    Ok(md)
+}
+
+fn bench_loop(seconds: f64) -> Result<String> {
+    let mut md = String::from("## 2. Real-time arm loop\n\n");
+    let _ = writeln!(md, "Goal: p99 tick lateness <= 1 ms at 1 kHz on this machine. Each case is a full `teleop run` of the paper scenario for {seconds} s (master, slave and channel emulator all running, all with the same strategy). Lateness is the wake-up time minus the deadline of each tick; CPU is the process's user + system time over its run.\n");
+    let _ = writeln!(md, "| rate | strategy | master p50 / p99 / max lateness (us) | slave p50 / p99 / max (us) | late ticks (> 100 us) | CPU per arm (% of a core) | emulator CPU (%) | channel error p99 (us) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for (rate, dt) in [(1000, "0.001"), (4000, "0.00025")] {
+        for strategy in [
+            SleepStrategy::Plain,
+            SleepStrategy::LowSlack,
+            SleepStrategy::SleepSpin,
+        ] {
+            let sets = vec![
+                format!("run.duration_s={seconds:?}"),
+                format!("run.dt_s={dt}"),
+                "run.log_every=40".to_string(),
+            ];
+            let sc = Scenario::from_toml_str(PAPER_TOML, &sets)?;
+            let loaded = LoadedScenario::new(sc, "bench".into());
+            let dir = std::env::temp_dir()
+                .join(format!("teleop-bench-loop-{}-{rate}", std::process::id()));
+            let s = run_cmd::run_to_dir(&loaded, &dir, &run_cmd::fresh_session(), 30.0, strategy)?;
+            let m = &s.timing.master;
+            let sl = &s.timing.slave;
+            let wall = seconds;
+            let emu_cpu = s.channel.emulator_cpu_time_s / wall * 100.0;
+            let name = clap::ValueEnum::to_possible_value(&strategy)
+                .map(|v| v.get_name().to_string())
+                .unwrap_or_default();
+            let _ = writeln!(
+                md,
+                "| {rate} Hz | {name} | {:.1} / {:.0} / {:.0} | {:.1} / {:.0} / {:.0} | {} + {} of {} | {:.0} / {:.0} | {emu_cpu:.0} | {:.0} / {:.0} |",
+                m.lateness_p50_us, m.lateness_p99_us, m.lateness_max_us,
+                sl.lateness_p50_us, sl.lateness_p99_us, sl.lateness_max_us,
+                m.late_ticks, sl.late_ticks, m.ticks,
+                m.cpu_time_s / wall * 100.0, sl.cpu_time_s / wall * 100.0,
+                s.channel.master_to_slave.error_p99_us, s.channel.slave_to_master.error_p99_us,
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+    let _ = writeln!(md, "\nCommand: `teleop bench loop` (or one case: `teleop run --sleep plain --set run.dt_s=0.00025`). CPU includes Zenoh's own threads and, for the arms, the start-up wait.\n");
+    Ok(md)
+}
+
+/// One load case: `n` synthetic 1 kHz streams through a channel-emulator child process.
+struct LoadResult {
+    /// The emulator kept up and finished normally.
+    completed: bool,
+    /// Samples still queued in the emulator when it stopped.
+    pending: u64,
+    e2e: Spread,
+    emulator: Spread,
+    received: usize,
+    expected: usize,
+    emulator_cpu_pct: f64,
+}
+
+fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
+    // A constant 100 ms delay in both directions: the figures are about the relay, not the
+    // profile.
+    let sets = vec![
+        format!("run.duration_s={seconds:?}"),
+        "delay.master_to_slave={kind=\"constant\", delay_s=0.1}".to_string(),
+        "delay.slave_to_master={kind=\"constant\", delay_s=0.1}".to_string(),
+    ];
+    let sc = Scenario::from_toml_str(PAPER_TOML, &sets)?;
+    let loaded = LoadedScenario::new(sc.clone(), "bench".into());
+    let dir = std::env::temp_dir().join(format!("teleop-bench-channel-{}-{n}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)?;
+    let session = run_cmd::fresh_session();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut emu = Command::new(std::env::current_exe()?)
+        .args([
+            "channel-emulator",
+            "--session",
+            &session,
+            "--listen",
+            &endpoint,
+            "--start-timeout-s",
+            "20",
+        ])
+        .arg("--scenario")
+        .arg(dir.join("scenario.toml"))
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let result = (|| -> Result<LoadResult> {
+        let z = ZenohArgs {
+            connect: vec![endpoint.clone()],
+            mode: Mode::Peer,
+            ..Default::default()
+        };
+        let session_z = net::session::open(z.config(&[], &[])?)?;
+        let keys = Keys::new(&session)?;
+        let clock = Arc::new(SystemClock::new(SleepStrategy::SleepSpin));
+        let errors = Arc::new(Mutex::new(Vec::<f64>::with_capacity(
+            n * (seconds as usize + 1) * 1000,
+        )));
+        let epoch_cell = Arc::new(Mutex::new(0u64));
+        let _sub = {
+            let errors = errors.clone();
+            let clock = clock.clone();
+            let epoch_cell = epoch_cell.clone();
+            session_z
+                .declare_subscriber(format!("{}/*/state/delayed", keys.root()))
+                .callback(move |sample| {
+                    let now = clock.now_unix_ns();
+                    if let Ok(m) = decode::<StateMsg>(&sample.payload().to_bytes()) {
+                        let epoch = *epoch_cell.lock().expect("epoch");
+                        let due = epoch as f64 + (m.t_send_s + 0.1) * 1e9;
+                        errors
+                            .lock()
+                            .expect("errors")
+                            .push((now as f64 - due) * 1e-3);
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+        };
+        let publishers: Vec<_> = (0..n)
+            .map(|i| {
+                let side = if i % 2 == 0 { "master" } else { "slave" };
+                session_z
+                    .declare_publisher(format!("{}/{side}-{i}/state", keys.root()))
+                    .express(true)
+                    .congestion_control(CongestionControl::Block)
+                    .priority(Priority::RealTime)
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            })
+            .collect::<Result<_>>()?;
+        // Pose as both arms for the start protocol.
+        let stop = net::node::StopFlag::never();
+        let _s = session_z
+            .liveliness()
+            .declare_token(keys.alive("slave"))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (epoch, _m) = net::start::arm_wait_for_start(
+            &session_z,
+            &keys,
+            &session,
+            common::Side::Master,
+            loaded.fingerprint_bytes(),
+            Duration::from_secs(20),
+            &stop,
+        )?;
+        *epoch_cell.lock().expect("epoch") = epoch;
+        clock.prepare_thread();
+        let ticks = (seconds * 1000.0).round() as u64;
+        for i in 0..ticks {
+            clock.sleep_until(epoch + i * 1_000_000);
+            for (k, p) in publishers.iter().enumerate() {
+                let msg = StateMsg {
+                    session: session.clone(),
+                    seq: i,
+                    t_send_s: i as f64 * 0.001,
+                    send_unix_ns: clock.now_unix_ns(),
+                    x_m: [0.5, k as f64 * 1e-3],
+                    xd_m_s: [0.0, 0.0],
+                };
+                p.put(encode(&msg))
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+            }
+        }
+        // Let the last samples through, then leave: the emulator stops when both tokens go.
+        std::thread::sleep(Duration::from_millis(300));
+        let mut e = errors.lock().expect("errors").clone();
+        let received = e.len();
+        Ok(LoadResult {
+            completed: true,
+            pending: 0,
+            e2e: spread(&mut e),
+            emulator: Spread::default(),
+            received,
+            expected: n * ticks as usize,
+            emulator_cpu_pct: 0.0,
+        })
+    })();
+    let status = emu.wait()?;
+    let mut r = result?;
+    let rep: channel_emulator::ChannelReport =
+        net::arm_node::read_report(&dir.join("channel.json"))
+            .with_context(|| format!("the channel emulator wrote no report ({status})"))?;
+    r.completed = status.success() && rep.completed;
+    r.pending = rep.master_to_slave.pending_at_end + rep.slave_to_master.pending_at_end;
+    // Both directions together: take the worse of the two.
+    let (a, b) = (rep.master_to_slave.error_us, rep.slave_to_master.error_us);
+    r.emulator = Spread {
+        p50: a.p50.max(b.p50),
+        p99: a.p99.max(b.p99),
+        max: a.max.max(b.max),
+        min_value: a.min_value.min(b.min_value),
+    };
+    r.emulator_cpu_pct = rep.cpu_time_s / (seconds + 0.8) * 100.0;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(r)
+}
+
+fn bench_channel(counts: &[usize], seconds: f64) -> Result<String> {
+    let mut md = String::from("## 3. Channel emulator: accuracy and capacity\n\n");
+    let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread) publishes N synthetic 1 kHz streams through one emulator process with a 100 ms delay and receives them back; the emulator's error is its publication time minus the due time, the end-to-end error is the generator's arrival time minus the due time. {seconds} s per case.\n");
+    let _ = writeln!(md, "| streams | samples/s in | emulator error p50 / p99 / max (us) | end-to-end p50 / p99 / max (us) | delivered | emulator CPU (% of a core) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    for &n in counts {
+        match load_case(n, seconds) {
+            Ok(r) => {
+                let _ = writeln!(
+                    md,
+                    "| {n} | {} | {:.0} / {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {} of {}{} | {:.0} |",
+                    n * 1000,
+                    r.emulator.p50, r.emulator.p99, r.emulator.max,
+                    r.e2e.p50, r.e2e.p99, r.e2e.max,
+                    r.received, r.expected,
+                    if r.completed { String::new() } else { format!(" (overloaded: {} still queued when it gave up)", r.pending) },
+                    r.emulator_cpu_pct
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(md, "| {n} | {} | failed: {e:#} | | | |", n * 1000);
+            }
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nCommand: `teleop bench channel --streams 2,10,50,100`.\n"
+    );
+    Ok(md)
+}
+
+/// Where the time goes: what the profiles showed when the goals were not met. The profiles are
+/// re-taken with the commands given; the text is ours.
+const ANALYSIS: &str = r#"## Where the time goes, and what is not met
+
+**Offline run (goal 5 ms: not met, about 7.5 ms).** `perf record -g target/release/examples/profile_sim sampled`
+(`cargo build --release -p common --example profile_sim`): the time is spread over the model
+itself, `ArmSide::derivative_at` (controller, 2x2 dynamics solve, adaptation law, about 35 %),
+`Kinematics::frame` with its inlined `sin_cos` (about 35 %), the step loop and delay line (about
+15 %), the operator and delay profiles (about 8 %). Done so far: one `sin_cos` pair per arm per
+RK4 stage shared by kinematics, dynamics and regressor (`Pose`), an inlined fdlibm `sin_cos`
+instead of libm's out-of-line call (45 % of the time before), time-only inputs evaluated at the
+three distinct stage times instead of four, a FIFO fast path in the delay line (the heap's `pop`
+was 13 %). What is left is arithmetic; the next step would be to step both arms' stages together
+in SIMD lanes.
+
+**Sweep versus 100 x `teleop sim` (goal 50 x: not met, 4 x without figures, 10 x with).** The sweep
+is bounded by the simulator (about 7.5 ms per run per core, two cores). One `teleop sim` costs
+about 20 ms without figures (process start and Zenoh's static initialisation, the run, writing
+2 001 CSV rows and the summary) and about 50 ms with them. A 50 x margin would need the sweep's
+runs to cost under 0.5 ms, far below what 20 000 RK4 steps of two arms cost here.
+
+**Real-time loop (goal p99 <= 1 ms at 1 kHz: met).** `sleep-spin` (timer slack 1 us, sleep until
+100 us before the deadline, then yield-spin) gives a median below 1 us and p99 about 0.2 ms for
+about 3 % more CPU per arm than plain sleep; `plain` wakes 50-100 us late (the kernel's default
+timer slack) and `low-slack` about half of that. It is the default. The tails (several ms) are the
+VM's virtual CPUs stalling, with three busy processes on two cores.
+
+**Channel emulator capacity (goal 100 streams with p99 <= 1 ms: not met; 2 streams: met).** At 10
+streams p99 is a few ms, at 50 the emulator falls behind (errors grow to seconds). `perf record -g -p
+<emulator pid>` during `teleop bench channel --streams 100`: about 25 % in Zenoh's routing
+resolving key expressions for every message (`Resource::get_matches`, `keyexpr::try_from`,
+`intersects`: one topic per stream and a wildcard subscriber), about 37 % in the kernel switching
+threads (Zenoh's receive task, our scheduler thread, the condition variable; the load generator
+shares the same two cores and publishes and receives as many messages again), and little in our
+own code. Ways forward, not done: one topic per direction with the stream id in the payload (no
+per-key routing), relaying due samples in batches, and express publication only for the arms'
+own streams.
+"#;
