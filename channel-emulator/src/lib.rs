@@ -36,6 +36,9 @@ use zenoh::Wait;
 /// over to the clock's precise sleep, ns.
 const HANDOVER_NS: u64 = 300_000;
 
+/// How far into the future a sample's send time may be, s (scheduling, clock offsets).
+const FUTURE_TOLERANCE_S: f64 = 0.5;
+
 /// One `channel.csv` row: what happened to one sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChannelRecord {
@@ -118,6 +121,7 @@ struct State {
     tm: common::delay::DelayProfile,
     ts: common::delay::DelayProfile,
     channel: common::scenario::ChannelConfig,
+    dt_s: f64,
     records: Vec<ChannelRecord>,
     received: [u64; 2],
     rejected: BTreeMap<&'static str, u64>,
@@ -155,7 +159,15 @@ fn stream_side(name: &str) -> Option<Side> {
 
 impl Shared {
     /// A raw sample arrived on `teleop/<session>/<stream>/state`.
-    fn arrive(&self, keys: &Keys, stream: &str, payload: &[u8], session: &str, epoch_unix_ns: u64) {
+    fn arrive(
+        &self,
+        keys: &Keys,
+        stream: &str,
+        payload: &[u8],
+        session: &str,
+        epoch_unix_ns: u64,
+        arrival_unix_ns: u64,
+    ) {
         // Decode outside the lock: it is the costly part and needs no shared state.
         let decoded = decode::<StateMsg>(payload);
         let Ok(mut st) = self.state.lock() else {
@@ -176,6 +188,14 @@ impl Shared {
             *st.rejected.entry("session").or_default() += 1;
             return;
         }
+        // A send time must be its sender's tick time and must not lie in the future.
+        let now_s = (arrival_unix_ns as f64 - epoch_unix_ns as f64) * 1e-9;
+        let consistent =
+            (msg.t_send_s - msg.seq as f64 * st.dt_s).abs() <= 1e-9 * (1.0 + msg.t_send_s);
+        if !consistent || msg.t_send_s > now_s + FUTURE_TOLERANCE_S {
+            *st.rejected.entry("time").or_default() += 1;
+            return;
+        }
         st.received[index(from)] += 1;
         let st = &mut *st;
         let n = st.streams.len() as u64;
@@ -185,7 +205,7 @@ impl Shared {
                 Side::Slave => st.ts.clone(),
             };
             (
-                Direction::new(delay, st.channel, n + 1),
+                Direction::new(from, delay, st.channel.clone(), n + 1),
                 Arc::from(format!("{}/{stream}/state/delayed", keys.root())),
             )
         });
@@ -269,7 +289,8 @@ pub fn run(args: NodeArgs) -> Result<()> {
             streams: HashMap::new(),
             tm: sc.tm.clone(),
             ts: sc.ts.clone(),
-            channel: sc.channel,
+            channel: sc.channel.clone(),
+            dt_s: sc.dt_s,
             records: Vec::with_capacity(2 * sc.steps as usize + 16),
             received: [0, 0],
             rejected: BTreeMap::new(),
@@ -281,6 +302,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         let shared = shared.clone();
         let name = args.session.clone();
         let stream_keys = keys.clone();
+        let arrival_clock = clock.clone();
         let prefix = format!("{}/", keys.root());
         session
             .declare_subscriber(keys.all_states())
@@ -290,12 +312,14 @@ pub fn run(args: NodeArgs) -> Result<()> {
                     .strip_prefix(&prefix)
                     .and_then(|k| k.strip_suffix("/state"))
                     .unwrap_or_default();
+                let now = arrival_clock.now_unix_ns();
                 shared.arrive(
                     &stream_keys,
                     stream,
                     &sample.payload().to_bytes(),
                     &name,
                     epoch,
+                    now,
                 );
             })
             .wait()
@@ -389,7 +413,9 @@ fn schedule(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finish
         };
         let now = clock.now_unix_ns();
         if now + HANDOVER_NS < due_ns {
-            let wait = Duration::from_nanos(due_ns - now - HANDOVER_NS);
+            // Bounded, so that the end of the run is noticed even with a far item queued.
+            let wait =
+                Duration::from_nanos(due_ns - now - HANDOVER_NS).min(Duration::from_millis(20));
             st = shared.wake.wait_timeout(st, wait).expect("state lock").0;
             continue;
         }

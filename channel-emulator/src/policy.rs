@@ -3,6 +3,7 @@
 
 use common::delay::DelayProfile;
 use common::scenario::{ChannelConfig, Reorder};
+use common::Side;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -26,6 +27,7 @@ pub enum Fate {
 /// One direction of the channel.
 #[derive(Debug, Clone)]
 pub struct Direction {
+    from: Side,
     delay: DelayProfile,
     config: ChannelConfig,
     rng: StdRng,
@@ -33,12 +35,14 @@ pub struct Direction {
 }
 
 impl Direction {
-    /// A direction with delay `delay`; `stream` separates the random streams of directions.
-    pub fn new(delay: DelayProfile, config: ChannelConfig, stream: u64) -> Self {
+    /// The direction of `from`'s samples with delay `delay`; `stream` separates the random
+    /// streams of directions.
+    pub fn new(from: Side, delay: DelayProfile, config: ChannelConfig, stream: u64) -> Self {
         Direction {
+            from,
             delay,
-            config,
             rng: StdRng::seed_from_u64(config.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ stream),
+            config,
             last_due_s: f64::NEG_INFINITY,
         }
     }
@@ -46,6 +50,9 @@ impl Direction {
     /// Decide the fate of a sample sent at `t_send_s`.
     pub fn fate(&mut self, t_send_s: f64) -> Fate {
         let nominal_delay_s = self.delay.delay_s(t_send_s);
+        if self.config.in_outage(self.from, t_send_s) {
+            return Fate::Drop { nominal_delay_s };
+        }
         if self.config.loss_probability > 0.0
             && self.rng.random::<f64>() < self.config.loss_probability
         {
@@ -78,6 +85,7 @@ mod tests {
             jitter_s: jitter,
             reorder,
             seed: 7,
+            outages: Vec::new(),
         }
     }
 
@@ -89,7 +97,12 @@ mod tests {
             omega_rad_s: 1.0,
             phase_rad: 0.0,
         };
-        let mut d = Direction::new(delay.clone(), config(0.0, 0.0, Reorder::KeepOrder), 0);
+        let mut d = Direction::new(
+            Side::Master,
+            delay.clone(),
+            config(0.0, 0.0, Reorder::KeepOrder),
+            0,
+        );
         for i in 0..1000 {
             let t = i as f64 * 0.01;
             assert_eq!(

@@ -64,6 +64,8 @@ pub struct ControllerHalf {
     pub b: f64,
     /// Gravity estimator.
     pub gravity: GravityEstimator,
+    /// Actuator limit per joint, N m (`None`: unlimited).
+    pub tau_max_nm: Option<f64>,
 }
 
 impl ControllerHalf {
@@ -92,8 +94,27 @@ impl ControllerHalf {
     /// This is `tau_m` on the master and `-tau_s` on the slave, see the module docs.
     #[inline]
     pub fn joint_torque(&self, f: &Frame, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
+        let u = self.commanded_torque(f, a_hat, x_remote);
+        match self.tau_max_nm {
+            Some(m) => u.map(|v| v.clamp(-m, m)),
+            None => u,
+        }
+    }
+
+    /// The law's torque before the actuator limit, N m.
+    #[inline]
+    pub fn commanded_torque(&self, f: &Frame, a_hat: Vec2, x_remote: Vec2) -> Vec2 {
         let e = self.coupling_error(f.x_m, x_remote);
         f.j.transpose() * (-self.k * e - self.b * f.xd_m_s) + regressor_at(&f.pose) * a_hat
+    }
+
+    /// Does the law ask for more than the actuator limit at this frame?
+    pub fn saturates(&self, f: &Frame, a_hat: Vec2, x_remote: Vec2) -> bool {
+        self.tau_max_nm.is_some_and(|m| {
+            self.commanded_torque(f, a_hat, x_remote)
+                .iter()
+                .any(|v| v.abs() > m)
+        })
     }
 
     /// The paper's torque of (8) from the applied joint torque: `tau_m = u`, `tau_s = -u`.

@@ -12,6 +12,7 @@
 pub mod arm;
 pub mod controller;
 pub mod delay;
+pub mod link;
 pub mod metrics;
 pub mod operator;
 pub mod plant;

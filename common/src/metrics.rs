@@ -145,6 +145,19 @@ pub struct RunMetrics {
     pub estimates: Estimates,
 }
 
+/// Fault figures of a run: link outages seen by each arm and actuator saturation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Faults {
+    /// The master's input (slave samples).
+    pub master_link: crate::link::OutageStats,
+    /// The slave's input (master samples).
+    pub slave_link: crate::link::OutageStats,
+    /// Steps at which the master's law asked for more than `tau_max_nm`.
+    pub master_saturated_ticks: u64,
+    /// Steps at which the slave's law asked for more than `tau_max_nm`.
+    pub slave_saturated_ticks: u64,
+}
+
 /// Largest distance between two trajectories sampled on the same grid, m: the larger of the
 /// master's and the slave's position deviations.
 pub fn max_deviation_m(

@@ -7,6 +7,7 @@
 use crate::arm::{ArmParams, Kinematics};
 use crate::controller::{ControllerHalf, GravityEstimator};
 use crate::delay::DelayProfile;
+use crate::link::OnOutage;
 use crate::operator::Operator;
 use crate::side::{ArmSide, SideState};
 use crate::{Side, Vec2};
@@ -63,9 +64,49 @@ pub struct RawScenario {
     pub delay: RawDelays,
     /// The operator's hand.
     pub operator: RawOperator,
-    /// Channel emulator options (loss, jitter, reordering); defaults to a perfect channel.
+    /// Channel emulator options (loss, jitter, reordering, outages); defaults to a perfect
+    /// channel.
     #[serde(default)]
     pub channel: RawChannel,
+    /// What the arms do when their input goes silent.
+    #[serde(default)]
+    pub link: RawLink,
+}
+
+/// `[link]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLink {
+    /// Silence after which an arm declares its input lost, s (default `0.1 + channel.jitter_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timeout_s: Option<f64>,
+    /// What an arm does while its input is lost (default `hold`).
+    #[serde(default)]
+    pub on_outage: OnOutage,
+}
+
+/// `[[channel.outage]]`: a scheduled link outage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawOutage {
+    /// Start, s of simulation time.
+    pub start_s: f64,
+    /// Length, s.
+    pub duration_s: f64,
+    /// Which way: `master_to_slave`, `slave_to_master` or `both`.
+    pub direction: OutageDirection,
+}
+
+/// Direction of a scheduled outage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutageDirection {
+    /// Samples of the master are lost.
+    MasterToSlave,
+    /// Samples of the slave are lost.
+    SlaveToMaster,
+    /// Both.
+    Both,
 }
 
 /// `[run]`.
@@ -167,6 +208,10 @@ pub struct RawController {
     /// Projection box upper corner of `adaptive-filtered`, N m (required there).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub a_max: Option<[f64; 2]>,
+    /// Actuator limit: each joint torque is clamped to `[-tau_max_nm, tau_max_nm]`, N m
+    /// (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_max_nm: Option<f64>,
 }
 
 /// `[delay]`.
@@ -283,6 +328,9 @@ pub struct RawChannel {
     /// Seed of the loss and jitter random stream (default 1).
     #[serde(default = "default_seed")]
     pub seed: u64,
+    /// Scheduled outages: samples sent inside a window are lost.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outage: Vec<RawOutage>,
 }
 
 fn default_seed() -> u64 {
@@ -296,6 +344,7 @@ impl Default for RawChannel {
             jitter_s: 0.0,
             reorder: Reorder::KeepOrder,
             seed: default_seed(),
+            outage: Vec::new(),
         }
     }
 }
@@ -338,8 +387,28 @@ impl SideConfig {
     }
 }
 
-/// Channel options, validated.
+/// A scheduled outage, validated: samples sent by `from` in `[start_s, end_s)` are lost.
 #[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outage {
+    /// Whose samples are lost.
+    pub from: Option<Side>,
+    /// Start, s.
+    pub start_s: f64,
+    /// End, s.
+    pub end_s: f64,
+}
+
+/// Link supervision, validated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkConfig {
+    /// Silence that counts as an outage, s.
+    pub timeout_s: f64,
+    /// What an arm does meanwhile.
+    pub on_outage: OnOutage,
+}
+
+/// Channel options, validated.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ChannelConfig {
     /// Drop probability in `[0, 1)`.
     pub loss_probability: f64,
@@ -349,6 +418,17 @@ pub struct ChannelConfig {
     pub reorder: Reorder,
     /// Random seed.
     pub seed: u64,
+    /// Scheduled outages.
+    pub outages: Vec<Outage>,
+}
+
+impl ChannelConfig {
+    /// Is a sample sent by `from` at `t_send_s` lost to a scheduled outage?
+    pub fn in_outage(&self, from: Side, t_send_s: f64) -> bool {
+        self.outages.iter().any(|o| {
+            o.from.is_none_or(|f| f == from) && t_send_s >= o.start_s && t_send_s < o.end_s
+        })
+    }
 }
 
 /// A validated scenario.
@@ -376,6 +456,8 @@ pub struct Scenario {
     pub operator: Operator,
     /// Channel emulator options.
     pub channel: ChannelConfig,
+    /// Link supervision.
+    pub link: LinkConfig,
     /// The raw form, for writing the resolved scenario back out.
     pub raw: RawScenario,
 }
@@ -433,6 +515,14 @@ impl Scenario {
         let ts = delay_profile("delay.slave_to_master", &raw.delay.slave_to_master)?;
         let operator = operator(&raw.operator)?;
         let channel = channel(&raw.channel)?;
+        let timeout_s = match raw.link.timeout_s {
+            Some(t) => positive("link.timeout_s", t)?,
+            None => 0.1 + channel.jitter_s,
+        };
+        let link = LinkConfig {
+            timeout_s,
+            on_outage: raw.link.on_outage,
+        };
         Ok(Scenario {
             name: run.name.clone().unwrap_or_else(|| "scenario".into()),
             duration_s,
@@ -445,6 +535,7 @@ impl Scenario {
             ts,
             operator,
             channel,
+            link,
             raw,
         })
     }
@@ -627,6 +718,10 @@ fn side_config(side: Side, raw: &RawSide) -> Result<SideConfig, ScenarioError> {
             }
         }
     };
+    let tau_max_nm = match c.tau_max_nm {
+        Some(t) => Some(positive(&format!("{p}.controller.tau_max_nm"), t)?),
+        None => None,
+    };
     Ok(SideConfig {
         side,
         x0_m,
@@ -638,6 +733,7 @@ fn side_config(side: Side, raw: &RawSide) -> Result<SideConfig, ScenarioError> {
             k,
             b,
             gravity,
+            tau_max_nm,
         },
         gravity_mode: c.gravity,
         a_hat0,
@@ -758,11 +854,26 @@ fn channel(raw: &RawChannel) -> Result<ChannelConfig, ScenarioError> {
             format!("must be in [0, 1), got {p}"),
         ));
     }
+    let mut outages = Vec::with_capacity(raw.outage.len());
+    for (i, o) in raw.outage.iter().enumerate() {
+        let start_s = non_negative(&format!("channel.outage[{i}].start_s"), o.start_s)?;
+        let duration_s = positive(&format!("channel.outage[{i}].duration_s"), o.duration_s)?;
+        outages.push(Outage {
+            from: match o.direction {
+                OutageDirection::MasterToSlave => Some(Side::Master),
+                OutageDirection::SlaveToMaster => Some(Side::Slave),
+                OutageDirection::Both => None,
+            },
+            start_s,
+            end_s: start_s + duration_s,
+        });
+    }
     Ok(ChannelConfig {
         loss_probability: p,
         jitter_s: non_negative("channel.jitter_s", raw.jitter_s)?,
         reorder: raw.reorder,
         seed: raw.seed,
+        outages,
     })
 }
 

@@ -129,6 +129,35 @@ impl ArmSide {
         self.finish_step(y)
     }
 
+    /// Advance with the coupling switched off: the remote position is taken to be the arm's own
+    /// at every stage, so the spring and the adaptation's position term vanish and only
+    /// damping and gravity compensation act (the `damp` hold during an outage).
+    #[inline]
+    pub fn step_decoupled(&self, t_s: f64, state: &SideState, dt_s: f64) -> SideState {
+        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.operator.feedforward_n(t));
+        let k = self.controller.kinematics;
+        let y = rk4::step_indexed(
+            |i, _, y| {
+                let s = SideState(*y);
+                let f = k.frame(s.q_rad(), s.qd_rad_s());
+                self.derivative_at(&f, s.a_hat(), f.x_m, ff[i])
+            },
+            t_s,
+            &state.0,
+            dt_s,
+        );
+        self.finish_step(y)
+    }
+
+    /// Does the controller ask for more than its actuator limit at this state?
+    pub fn saturates(&self, state: &SideState, x_remote_m: Vec2) -> bool {
+        let f = self
+            .controller
+            .kinematics
+            .frame(state.q_rad(), state.qd_rad_s());
+        self.controller.saturates(&f, state.a_hat(), x_remote_m)
+    }
+
     /// Post-step bookkeeping shared by every integrator of a side: projection of `a_hat`.
     #[inline]
     pub fn finish_step(&self, mut y: StateVector) -> SideState {

@@ -11,7 +11,8 @@
 //! Before t = 0 a delayed signal equals the sender's initial position.
 
 use crate::delay::{DelayLine, DelayProfile};
-use crate::metrics::{error_stats, Estimates, RunMetrics, StabilityCondition};
+use crate::link::{LinkMonitor, LinkState, OnOutage};
+use crate::metrics::{error_stats, Estimates, Faults, RunMetrics, StabilityCondition};
 use crate::rk4;
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
@@ -96,6 +97,8 @@ pub struct SimOutput {
     pub rows: Vec<TrajectoryRow>,
     /// Figures of the run.
     pub metrics: RunMetrics,
+    /// Outages and saturation.
+    pub faults: Faults,
 }
 
 /// The figures of a run from its logged rows (the same function judges offline and
@@ -119,12 +122,16 @@ pub fn metrics_from_rows(scenario: &Scenario, rows: &[TrajectoryRow]) -> RunMetr
 
 /// Run a scenario offline.
 pub fn simulate(scenario: &Scenario, model: DelayModel) -> Result<SimOutput, NonFinite> {
-    let rows = match model {
+    let (rows, faults) = match model {
         DelayModel::Continuous => run_continuous(scenario)?,
         DelayModel::Sampled => run_sampled(scenario)?,
     };
     let metrics = metrics_from_rows(scenario, &rows);
-    Ok(SimOutput { rows, metrics })
+    Ok(SimOutput {
+        rows,
+        metrics,
+        faults,
+    })
 }
 
 fn check(side: Side, t_s: f64, step: u64, s: &SideState) -> Result<(), NonFinite> {
@@ -189,26 +196,36 @@ impl SampledLink {
     pub fn send(&mut self, delay: &DelayProfile, seq: u64, t_send_s: f64, x_m: Vec2) {
         self.line.push(t_send_s + delay.delay_s(t_send_s), seq, x_m);
     }
-    /// Deliver everything due at `now_s` and return the held position: the delivered sample
-    /// with the highest sequence number so far.
-    pub fn receive(&mut self, now_s: f64) -> Vec2 {
+    /// Deliver everything due at `now_s` and return the held position (the delivered sample
+    /// with the highest sequence number so far) and whether a new sample was taken.
+    pub fn receive(&mut self, now_s: f64) -> (Vec2, bool) {
+        let mut fresh = false;
         while let Some((_, seq, x)) = self.line.pop_due(now_s + DELIVERY_EPS_S) {
             if self.held_seq.is_none_or(|h| seq > h) {
                 self.held_seq = Some(seq);
                 self.held_x_m = x;
+                fresh = true;
             }
         }
-        self.held_x_m
+        (self.held_x_m, fresh)
     }
 }
 
-fn run_sampled(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
+/// The link monitor of the side that receives `from`'s samples.
+pub fn link_monitor(sc: &Scenario, from: Side) -> LinkMonitor {
+    LinkMonitor::new(sc.link.timeout_s, sc.delay_from(from).upper_bound_s())
+}
+
+fn run_sampled(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFinite> {
     let master = sc.arm_side(Side::Master);
     let slave = sc.arm_side(Side::Slave);
     let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
     // to_slave carries master samples (Tm), to_master slave samples (Ts).
     let mut to_slave = SampledLink::new(sc.master.x0_m);
     let mut to_master = SampledLink::new(sc.slave.x0_m);
+    let mut mon_m = link_monitor(sc, Side::Slave);
+    let mut mon_s = link_monitor(sc, Side::Master);
+    let mut faults = Faults::default();
     let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
     let (km, ks) = (
         sc.master.controller.kinematics,
@@ -218,21 +235,46 @@ fn run_sampled(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         let t = sc.t_s(i);
         check(Side::Master, t, i, &sm)?;
         check(Side::Slave, t, i, &ss)?;
-        // Each side publishes its sample of t_i, then reads what has arrived by t_i.
-        to_slave.send(&sc.tm, i, t, km.forward(sm.q_rad()));
-        to_master.send(&sc.ts, i, t, ks.forward(ss.q_rad()));
-        let rm = to_master.receive(t);
-        let rs = to_slave.receive(t);
+        // Each side publishes its sample of t_i (unless a scheduled outage eats it), then
+        // reads what has arrived by t_i.
+        if !sc.channel.in_outage(Side::Master, t) {
+            to_slave.send(&sc.tm, i, t, km.forward(sm.q_rad()));
+        }
+        if !sc.channel.in_outage(Side::Slave, t) {
+            to_master.send(&sc.ts, i, t, ks.forward(ss.q_rad()));
+        }
+        let (rm, fresh_m) = to_master.receive(t);
+        let (rs, fresh_s) = to_slave.receive(t);
+        if fresh_m {
+            mon_m.on_sample(t);
+        }
+        if fresh_s {
+            mon_s.on_sample(t);
+        }
+        let (link_m, link_s) = (mon_m.check(t), mon_s.check(t));
         if i % sc.log_every == 0 || i == sc.steps {
             rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
         }
         if i == sc.steps {
             break;
         }
-        sm = master.step(t, &sm, sc.dt_s, |_| rm);
-        ss = slave.step(t, &ss, sc.dt_s, |_| rs);
+        faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
+        faults.slave_saturated_ticks += slave.saturates(&ss, rs) as u64;
+        let damp = sc.link.on_outage == OnOutage::Damp;
+        sm = if damp && link_m == LinkState::Lost {
+            master.step_decoupled(t, &sm, sc.dt_s)
+        } else {
+            master.step(t, &sm, sc.dt_s, |_| rm)
+        };
+        ss = if damp && link_s == LinkState::Lost {
+            slave.step_decoupled(t, &ss, sc.dt_s)
+        } else {
+            slave.step(t, &ss, sc.dt_s, |_| rs)
+        };
     }
-    Ok(rows)
+    faults.master_link = mon_m.stats(sc.duration_s);
+    faults.slave_link = mon_s.stats(sc.duration_s);
+    Ok((rows, faults))
 }
 
 /// Step-grid history of one side's position for the continuous model.
@@ -267,7 +309,8 @@ impl History {
     }
 }
 
-fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
+/// The continuous model has no samples, so no outages; saturation is counted.
+fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFinite> {
     let master = sc.arm_side(Side::Master);
     let slave = sc.arm_side(Side::Slave);
     let (km, ks) = (
@@ -287,6 +330,7 @@ fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         x_m: Vec::with_capacity(cap),
     };
     let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
+    let mut faults = Faults::default();
     for i in 0..=sc.steps {
         let t = sc.t_s(i);
         check(Side::Master, t, i, &sm)?;
@@ -295,13 +339,17 @@ fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         let xs = ks.forward(ss.q_rad());
         hm.x_m.push(xm);
         hs.x_m.push(xs);
+        let rm = hs.read(t - sc.ts.delay_s(t), t, xs);
+        let rs = hm.read(t - sc.tm.delay_s(t), t, xm);
         if i % sc.log_every == 0 || i == sc.steps {
-            let rm = hs.read(t - sc.ts.delay_s(t), t, xs);
-            let rs = hm.read(t - sc.tm.delay_s(t), t, xm);
             rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
         }
         if i == sc.steps {
             break;
+        }
+        if sc.master.controller.tau_max_nm.is_some() || sc.slave.controller.tau_max_nm.is_some() {
+            faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
+            faults.slave_saturated_ticks += slave.saturates(&ss, rs) as u64;
         }
         let mut y = SVector::<f64, 12>::zeros();
         y.fixed_rows_mut::<6>(0).copy_from(&sm.0);
@@ -333,5 +381,5 @@ fn run_continuous(sc: &Scenario) -> Result<Vec<TrajectoryRow>, NonFinite> {
         sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
         ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
     }
-    Ok(rows)
+    Ok((rows, faults))
 }

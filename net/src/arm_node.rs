@@ -14,6 +14,7 @@ use crate::start;
 use crate::stats::{spread, Spread};
 use crate::wire::{encode, StateMsg};
 use anyhow::{bail, Context, Result};
+use common::link::{LinkState, OnOutage};
 use common::Side;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -92,6 +93,10 @@ pub struct ArmReport {
     pub published: u64,
     /// CPU time of the process, s (user + system).
     pub cpu_time_s: f64,
+    /// Outages of the input.
+    pub link: common::link::OutageStats,
+    /// Ticks at which the law asked for more than `tau_max_nm`.
+    pub saturated_ticks: u64,
 }
 
 /// Run one arm until the scenario ends (or a signal stops it), writing `<side>.csv` and
@@ -168,7 +173,11 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     let mut lateness_us = Vec::with_capacity(sc.steps as usize);
     let mut late_ticks = 0u64;
     let mut published = 0u64;
+    let mut saturated_ticks = 0u64;
     let mut reason = None;
+    let mut monitor = common::sim::link_monitor(&sc, remote);
+    let mut link_was = LinkState::Waiting;
+    let damp = sc.link.on_outage == OnOutage::Damp;
     clock.prepare_thread();
 
     for i in 0..=sc.steps {
@@ -202,7 +211,32 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
             .wait()
             .map_err(|e| anyhow::anyhow!("publishing on {}: {e}", keys.state(side)))?;
         published += 1;
-        let (x_remote, remote_seq) = inbox.lock().expect("inbox lock").held();
+        let ((x_remote, remote_seq), fresh) = {
+            let mut inbox = inbox.lock().expect("inbox lock");
+            (inbox.held(), inbox.take_fresh())
+        };
+        if fresh {
+            monitor.on_sample(t);
+        }
+        let link = monitor.check(t);
+        if link != link_was {
+            match link {
+                LinkState::Lost => tracing::warn!(
+                    "{side}: input silent for more than {} s at t = {t:.3} s: {}",
+                    sc.link.timeout_s,
+                    if damp {
+                        "damping and gravity only"
+                    } else {
+                        "holding the last received position"
+                    }
+                ),
+                LinkState::Up if link_was == LinkState::Lost => {
+                    tracing::info!("{side}: input back at t = {t:.3} s, tracking again")
+                }
+                _ => {}
+            }
+            link_was = link;
+        }
         if i % sc.log_every == 0 || i == sc.steps {
             let out = arm.outputs(t, &state, x_remote);
             rows.push(ArmRow {
@@ -231,7 +265,12 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         if lateness_ns > LATE_THRESHOLD_NS {
             late_ticks += 1;
         }
-        state = arm.step(t, &state, sc.dt_s, |_| x_remote);
+        saturated_ticks += arm.saturates(&state, x_remote) as u64;
+        state = if damp && link == LinkState::Lost {
+            arm.step_decoupled(t, &state, sc.dt_s)
+        } else {
+            arm.step(t, &state, sc.dt_s, |_| x_remote)
+        };
     }
 
     let ticks = lateness_us.len() as u64;
@@ -248,6 +287,8 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         inbox: inbox.lock().expect("inbox lock").report(),
         published,
         cpu_time_s: crate::stats::cpu_time_s(),
+        link: monitor.stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
+        saturated_ticks,
     };
     write_rows(&args.out.join(format!("{}.csv", side.name())), &rows)?;
     write_report(&args.out.join(format!("{}.json", side.name())), &report)?;

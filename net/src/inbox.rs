@@ -37,6 +37,7 @@ pub struct Inbox {
     held: Option<(u64, Vec2)>,
     x0_m: Vec2,
     accepted: u64,
+    fresh: bool,
     stale: u64,
     rejected: BTreeMap<&'static str, u64>,
     e2e_error_us: Vec<f64>,
@@ -54,6 +55,7 @@ impl Inbox {
             held: None,
             x0_m,
             accepted: 0,
+            fresh: false,
             stale: 0,
             rejected: BTreeMap::new(),
             e2e_error_us: Vec::with_capacity(1 << 16),
@@ -94,8 +96,14 @@ impl Inbox {
         }
         self.held = Some((msg.seq, Vec2::new(msg.x_m[0], msg.x_m[1])));
         self.accepted += 1;
+        self.fresh = true;
         let due_s = msg.t_send_s + self.delay.delay_s(msg.t_send_s);
         self.e2e_error_us.push((now_s - due_s) * 1e6);
+    }
+
+    /// Has a new sample been accepted since the last call? (For the link monitor.)
+    pub fn take_fresh(&mut self) -> bool {
+        std::mem::take(&mut self.fresh)
     }
 
     /// The held remote position and its sequence number (`None` before the first sample).

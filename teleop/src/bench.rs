@@ -248,7 +248,11 @@ fn bench_loop(seconds: f64) -> Result<String> {
             let loaded = LoadedScenario::new(sc, "bench".into());
             let dir = std::env::temp_dir()
                 .join(format!("teleop-bench-loop-{}-{rate}", std::process::id()));
-            let s = run_cmd::run_to_dir(&loaded, &dir, &run_cmd::fresh_session(), 30.0, strategy)?;
+            let launch = run_cmd::Launch {
+                sleep: strategy,
+                ..run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session())
+            };
+            let s = run_cmd::run_to_dir(&loaded, &dir, &launch)?;
             let m = &s.timing.master;
             let sl = &s.timing.slave;
             let wall = seconds;
@@ -480,16 +484,19 @@ three distinct stage times instead of four, a FIFO fast path in the delay line (
 was 13 %). What is left is arithmetic; the next step would be to step both arms' stages together
 in SIMD lanes.
 
-**Sweep versus 100 x `teleop sim` (goal 50 x: not met, 4 x without figures, 10 x with).** The sweep
+**Sweep versus 100 x `teleop sim` (goal 50 x: not met; see the table for the ratio, 4-5 x without
+figures and 10-14 x with them in the runs so far).** The sweep
 is bounded by the simulator (about 7.5 ms per run per core, two cores). One `teleop sim` costs
 about 20 ms without figures (process start and Zenoh's static initialisation, the run, writing
 2 001 CSV rows and the summary) and about 50 ms with them. A 50 x margin would need the sweep's
 runs to cost under 0.5 ms, far below what 20 000 RK4 steps of two arms cost here.
 
 **Real-time loop (goal p99 <= 1 ms at 1 kHz: met).** `sleep-spin` (timer slack 1 us, sleep until
-100 us before the deadline, then yield-spin) gives a median below 1 us and p99 about 0.2 ms for
-about 3 % more CPU per arm than plain sleep; `plain` wakes 50-100 us late (the kernel's default
-timer slack) and `low-slack` about half of that. It is the default. The tails (several ms) are the
+100 us before the deadline, then yield-spin) gives a median below 1 us and a p99 of a few tenths
+of a millisecond for about 4 % more CPU per arm than plain sleep, and leaves most of both cores
+to the other processes; `plain` wakes about 100 us late (the kernel's default timer slack) and
+`low-slack` about half of that. It is the default. At 4 kHz the p99 stays under 1 ms but a tenth
+or more of the ticks are late by more than 100 us. The tails (several ms) are the
 VM's virtual CPUs stalling, with three busy processes on two cores.
 
 **Channel emulator capacity (goal 100 streams with p99 <= 1 ms: not met; 2 streams: met).** At 10

@@ -50,6 +50,8 @@ pub struct SimSummary {
     /// The figures.
     #[serde(flatten)]
     pub metrics: RunMetrics,
+    /// Link outages (sampled model) and actuator saturation.
+    pub faults: common::metrics::Faults,
     /// Wall-clock time of the simulation itself (not of writing files), s.
     pub wall_time_s: f64,
     /// Where it came from.
@@ -76,6 +78,24 @@ pub fn prepare_dir(dir: &Path, loaded: &LoadedScenario) -> Result<()> {
     std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)
         .with_context(|| format!("writing {}", dir.join("scenario.toml").display()))?;
     Ok(())
+}
+
+/// One line on outages and saturation, if there were any.
+pub fn print_faults(f: &common::metrics::Faults) {
+    for (name, l) in [("master", &f.master_link), ("slave", &f.slave_link)] {
+        if l.outages > 0 {
+            println!(
+                "  {name} input: {} outage(s), longest {:.3} s",
+                l.outages, l.longest_outage_s
+            );
+        }
+    }
+    if f.master_saturated_ticks + f.slave_saturated_ticks > 0 {
+        println!(
+            "  torque limit reached: master {} steps, slave {} steps",
+            f.master_saturated_ticks, f.slave_saturated_ticks
+        );
+    }
 }
 
 /// A short human summary of a run's figures.

@@ -184,13 +184,8 @@ pub fn run(args: PaperArgs) -> Result<()> {
         for (row, (_, loaded)) in rows.iter_mut().zip(&cases) {
             let dir = args.out.join(format!("{}-distributed", row.case.id));
             println!("distributed: {} ...", row.case.id);
-            let s = run_cmd::run_to_dir(
-                loaded,
-                &dir,
-                &run_cmd::fresh_session(),
-                30.0,
-                Default::default(),
-            )?;
+            let launch = run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session());
+            let s = run_cmd::run_to_dir(loaded, &dir, &launch)?;
             report::render(&dir)?;
             row.distributed = Some((
                 s.offline_comparison.max_deviation_m,

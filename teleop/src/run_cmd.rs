@@ -42,6 +42,9 @@ pub struct RunArgs {
     /// How the three programs wait for their deadlines.
     #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
     pub sleep: SleepStrategy,
+    /// Loopback port of the channel emulator (default: a free one).
+    #[arg(long)]
+    pub port: Option<u16>,
 }
 
 /// The three roles, in start order.
@@ -88,17 +91,51 @@ fn terminate(children: &mut [Running]) {
     }
 }
 
+/// How to launch the three programs.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// Session name.
+    pub session: String,
+    /// Scenario duration, s (for the progress view).
+    pub duration_s: f64,
+    /// How long the programs wait for each other, s.
+    pub start_timeout_s: f64,
+    /// Sleep strategy of all three.
+    pub sleep: SleepStrategy,
+    /// Port of the emulator's listener on loopback (`None`: a free one).
+    pub port: Option<u16>,
+    /// How long the survivors get to notice a dead program before they are stopped too, s:
+    /// the samples it sent last are still in flight for up to the delay bound.
+    pub grace_s: f64,
+}
+
+impl Launch {
+    /// The launch of `sc` under `session` with the default start timeout, strategy and port.
+    pub fn new(sc: &Scenario, session: String) -> Launch {
+        Launch {
+            session,
+            duration_s: sc.duration_s,
+            start_timeout_s: 30.0,
+            sleep: SleepStrategy::default(),
+            port: None,
+            grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
+        }
+    }
+}
+
 /// Spawn and supervise the three programs until all exit. Any failure stops the others.
-pub fn run_children(
-    dir: &Path,
-    session: &str,
-    duration_s: f64,
-    start_timeout_s: f64,
-    sleep: SleepStrategy,
-    stop: &StopFlag,
-) -> Result<()> {
+pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> {
+    let (session, duration_s, start_timeout_s, sleep) = (
+        launch.session.as_str(),
+        launch.duration_s,
+        launch.start_timeout_s,
+        launch.sleep,
+    );
     let exe = std::env::current_exe().context("locating the teleop executable")?;
-    let port = free_port()?;
+    let port = match launch.port {
+        Some(p) => p,
+        None => free_port()?,
+    };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let scenario = dir.join("scenario.toml");
     let mut children: Vec<Running> = Vec::new();
@@ -155,6 +192,7 @@ pub fn run_children(
                 if !status.success() {
                     let role = r.role;
                     let log = r.log.clone();
+                    std::thread::sleep(Duration::from_secs_f64(launch.grace_s));
                     terminate(&mut children);
                     bail!(
                         "the {role} process failed ({status}); last lines of {}:\n{}",
@@ -284,6 +322,8 @@ pub struct RunSummary {
     pub timing: TimingPair,
     /// Channel figures.
     pub channel: ChannelSummary,
+    /// Link outages seen by the arms and actuator saturation.
+    pub faults: common::metrics::Faults,
     /// Against `teleop sim --delay-model sampled`.
     pub offline_comparison: OfflineComparison,
     /// Wall-clock time of the run as `teleop run` saw it, s (null when collected afterwards).
@@ -412,6 +452,12 @@ pub fn summarize(
             rejected: c_rep.rejected.clone(),
             emulator_cpu_time_s: c_rep.cpu_time_s,
         },
+        faults: common::metrics::Faults {
+            master_link: m_rep.link,
+            slave_link: s_rep.link,
+            master_saturated_ticks: m_rep.saturated_ticks,
+            slave_saturated_ticks: s_rep.saturated_ticks,
+        },
         offline_comparison: OfflineComparison {
             max_deviation_m: max_dev,
             rms_error_ratio: metrics.tracking.rms_m / offline.metrics.tracking.rms_m,
@@ -435,7 +481,13 @@ pub fn run(args: RunArgs) -> Result<()> {
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
     );
-    let summary = run_to_dir(&loaded, &dir, &session, args.start_timeout_s, args.sleep)?;
+    let launch = Launch {
+        start_timeout_s: args.start_timeout_s,
+        sleep: args.sleep,
+        port: args.port,
+        ..Launch::new(sc, session)
+    };
+    let summary = run_to_dir(&loaded, &dir, &launch)?;
     print_run_summary(&summary);
     if !args.no_plots {
         crate::report::render(&dir)?;
@@ -453,6 +505,7 @@ fn print_run_summary(s: &RunSummary) {
             .map_or(String::new(), |w| format!(": {w:.1} s wall time"))
     );
     output::print_metrics(&s.metrics);
+    output::print_faults(&s.faults);
     for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
         println!(
             "  {name:<6} loop: {} ticks, {} late (> 100 us); lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us",
@@ -476,30 +529,67 @@ fn print_run_summary(s: &RunSummary) {
 }
 
 /// Run `loaded` through the three processes and write the run folder `dir` (no figures).
-pub fn run_to_dir(
-    loaded: &LoadedScenario,
-    dir: &Path,
-    session: &str,
-    start_timeout_s: f64,
-    sleep: SleepStrategy,
-) -> Result<RunSummary> {
-    net::session::Keys::new(session)?;
+/// If the run fails or is interrupted, `summary.json` still appears, saying
+/// `"completed": false` and why.
+pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Result<RunSummary> {
+    net::session::Keys::new(&launch.session)?;
     output::prepare_dir(dir, loaded)?;
     let stop = StopFlag::install()?;
     let started = Instant::now();
-    run_children(
-        dir,
-        session,
-        loaded.scenario.duration_s,
-        start_timeout_s,
-        sleep,
-        &stop,
-    )?;
+    if let Err(e) = run_children(dir, launch, &stop) {
+        let reason = format!("{e:#}");
+        write_incomplete_summary(dir, loaded, &launch.session, &reason)?;
+        return Err(e);
+    }
     let wall_time_s = started.elapsed().as_secs_f64();
-    let (summary, rows) = summarize(dir, loaded, session, Some(wall_time_s))?;
+    let (summary, rows) = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
     trajectory::write(&dir.join("trajectory.csv"), &rows)?;
     output::write_json_atomic(&dir.join("summary.json"), &summary)?;
     Ok(summary)
+}
+
+/// The summary of a run that did not finish: why, and which programs left a report.
+#[derive(Debug, Clone, Serialize)]
+pub struct IncompleteSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `run`.
+    pub kind: &'static str,
+    /// Always false.
+    pub completed: bool,
+    /// What went wrong.
+    pub reason: String,
+    /// Session name.
+    pub session: String,
+    /// The programs' own reports, as far as they wrote them (each says how far it got).
+    pub reports: std::collections::BTreeMap<String, serde_json::Value>,
+    /// Where it came from.
+    pub provenance: Provenance,
+}
+
+fn write_incomplete_summary(
+    dir: &Path,
+    loaded: &LoadedScenario,
+    session: &str,
+    reason: &str,
+) -> Result<()> {
+    let mut reports = std::collections::BTreeMap::new();
+    for name in ["master", "slave", "channel"] {
+        let v = read_report::<serde_json::Value>(&dir.join(format!("{name}.json"))).unwrap_or_else(
+            |_| serde_json::Value::String("no report: the process did not write one".into()),
+        );
+        reports.insert(name.to_string(), v);
+    }
+    let s = IncompleteSummary {
+        scenario: loaded.scenario.name.clone(),
+        kind: "run",
+        completed: false,
+        reason: reason.to_string(),
+        session: session.to_string(),
+        reports,
+        provenance: Provenance::of(loaded),
+    };
+    output::write_json_atomic(&dir.join("summary.json"), &s)
 }
 
 /// A fresh session name: process id and milliseconds.

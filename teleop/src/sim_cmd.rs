@@ -75,6 +75,7 @@ pub fn run(args: SimArgs) -> Result<()> {
         summary.wall_time_s * 1e3
     );
     output::print_metrics(&summary.metrics);
+    output::print_faults(&summary.faults);
     if !args.no_plots {
         crate::report::render(&dir)?;
     }
@@ -102,6 +103,7 @@ pub fn simulate_to_dir(
         master_gravity: sc.master.gravity_mode.name(),
         completed: true,
         metrics: out.metrics,
+        faults: out.faults,
         wall_time_s,
         provenance: Provenance::of(loaded),
     };

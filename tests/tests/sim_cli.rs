@@ -278,3 +278,44 @@ fn sweep_writes_its_grid_and_figure_and_refuses_bad_grids() {
         assert_eq!(out.status.code(), Some(2), "--km {bad}");
     }
 }
+
+#[test]
+fn a_torque_limit_is_applied_and_its_saturation_counted() {
+    let dir = scratch("torque-limit");
+    let out = teleop(&[
+        "sim",
+        "--no-plots",
+        "--set",
+        "slave.controller.tau_max_nm=15.0",
+        "--set",
+        "master.controller.tau_max_nm=25.0",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let s = json(&dir.join("summary.json"));
+    assert!(
+        num(&s, "faults.slave_saturated_ticks") > 0.0,
+        "the paper's start asks for more than 15 N m"
+    );
+    let (header, rows) = csv_numbers(&dir.join("trajectory.csv"));
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    for r in &rows {
+        assert!(r.iter().all(|v| v.is_finite()));
+        for (c, lim) in [
+            ("tau_s1", 15.0),
+            ("tau_s2", 15.0),
+            ("tau_m1", 25.0),
+            ("tau_m2", 25.0),
+        ] {
+            assert!(
+                r[col(c)].abs() <= lim + 1e-9,
+                "{c} = {} beyond {lim}",
+                r[col(c)]
+            );
+        }
+    }
+    let out = teleop(&["sim", "--set", "slave.controller.tau_max_nm=-1.0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("slave.controller.tau_max_nm"));
+}

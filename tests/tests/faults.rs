@@ -1,0 +1,270 @@
+//! The run survives what a real network and a real operator do: scheduled outages, a dead
+//! process, signals, and garbage on the live topics. Real processes, real Zenoh sessions.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use tests::{
+    assert_success, csv_numbers, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace,
+};
+
+/// A 2 s outage in each direction, with the damping-only hold: both arms see it, nothing
+/// runs away, and the run matches the offline sampled model with the same outages.
+#[test]
+fn scheduled_outages_are_detected_held_and_recovered() {
+    let _rt = realtime_guard();
+    let dir = scratch("faults-outage");
+    let out = teleop(&[
+        "run",
+        "--set",
+        "run.duration_s=14.0",
+        "--set",
+        "channel.outage=[{start_s=3.0, duration_s=2.0, direction=\"master_to_slave\"}, {start_s=8.0, duration_s=2.0, direction=\"slave_to_master\"}]",
+        "--set",
+        "link.on_outage=\"damp\"",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], true);
+    for arm in ["master", "slave"] {
+        assert_eq!(num(&s, &format!("faults.{arm}_link.outages")), 1.0, "{arm}");
+        let longest = num(&s, &format!("faults.{arm}_link.longest_outage_s"));
+        // 2 s of lost samples, give or take the delay's change over the outage (|T'| <= 0.2).
+        assert!(
+            (1.5..2.5).contains(&longest),
+            "{arm}: longest outage {longest} s"
+        );
+    }
+    let dev = num(&s, "offline_comparison.max_deviation_m");
+    assert!(
+        dev <= 0.005,
+        "deviation from the offline run with the same outages: {dev} m"
+    );
+    let (header, rows) = csv_numbers(&dir.join("trajectory.csv"));
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let vmax = rows
+        .iter()
+        .map(|r| (r[col("vm1")].hypot(r[col("vm2")])).max(r[col("vs1")].hypot(r[col("vs2")])))
+        .fold(0.0, f64::max);
+    assert!(vmax < 2.0, "peak speed {vmax} m/s");
+}
+
+/// The slave dies: the master notices the silence, `teleop run` stops the rest, exits
+/// non-zero naming the slave, and leaves a summary that says so.
+#[test]
+fn a_dead_slave_is_detected_and_named() {
+    let _rt = realtime_guard();
+    let dir = scratch("faults-dead-slave");
+    let mut child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(4));
+    let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
+    let killed = Command::new("pkill")
+        .args(["-KILL", "-f", "--", &pattern])
+        .status()
+        .unwrap();
+    assert!(killed.success(), "no slave process matched {pattern}");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the slave process failed"), "{stderr}");
+    let m = json(&dir.join("master.json"));
+    assert_eq!(m["completed"], false);
+    assert!(
+        num(&m, "link.outages") >= 1.0,
+        "the master should have seen the silence: {m}"
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], false);
+    assert!(s["reason"].as_str().unwrap().contains("slave"), "{s}");
+}
+
+/// SIGTERM to `teleop run` stops all three within 2 s; every CSV ends on a complete row and
+/// the summary says the run did not complete, and why.
+#[test]
+fn sigterm_stops_everything_cleanly() {
+    let _rt = realtime_guard();
+    let dir = scratch("faults-sigterm");
+    let mut child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--no-plots", "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(4));
+    let pid = child.id().to_string();
+    let sent = Instant::now();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    // The children are gone too.
+    let pattern = format!("--out {}", dir.display());
+    let deadline = sent + Duration::from_secs(2);
+    while Command::new("pgrep")
+        .args(["-f", "--", &pattern])
+        .status()
+        .unwrap()
+        .success()
+    {
+        assert!(
+            Instant::now() < deadline,
+            "children still running 2 s after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for f in ["master.csv", "slave.csv", "channel.csv"] {
+        let text = std::fs::read_to_string(dir.join(f)).unwrap();
+        assert!(text.ends_with('\n'), "{f} does not end on a complete row");
+        let fields = text.lines().next().unwrap().split(',').count();
+        assert!(
+            text.lines().all(|l| l.split(',').count() == fields),
+            "{f} has a short row"
+        );
+    }
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], false);
+    assert!(s["reason"].as_str().unwrap().contains("interrupted"), "{s}");
+    assert_eq!(s["reports"]["master"]["completed"], false);
+}
+
+/// Garbage published onto the live topics from a separate Zenoh session is dropped and counted
+/// by reason, and the trajectory is the one a clean run gives.
+#[test]
+fn garbage_on_the_live_topics_changes_nothing() {
+    use net::wire::{encode, StateMsg};
+    use zenoh::Wait;
+    let _rt = realtime_guard();
+    let dir = scratch("faults-garbage");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let session = format!("garbage{}", std::process::id());
+    let mut child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args([
+            "run",
+            "--no-plots",
+            "--set",
+            "run.duration_s=10.0",
+            "--session",
+            &session,
+        ])
+        .args(["--port", &port.to_string(), "--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"peer\"").unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+        .unwrap();
+    let z = zenoh::open(config).wait().unwrap();
+    // Both arms hold real samples from t = 1.1 s on; inject from then until t = 6 s.
+    std::thread::sleep(Duration::from_millis(2500));
+    let good = |session: &str, seq: u64, x: f64| StateMsg {
+        session: session.into(),
+        seq,
+        t_send_s: seq as f64 * 0.001,
+        send_unix_ns: 0,
+        x_m: [x, x],
+        xd_m_s: [0.0, 0.0],
+    };
+    let topics = [
+        "master/state",
+        "slave/state",
+        "master/state/delayed",
+        "slave/state/delayed",
+    ];
+    let mut rng: u64 = 0x9e37_79b9;
+    let mut next = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        rng >> 33
+    };
+    let started = Instant::now();
+    let mut sent = 0;
+    while started.elapsed() < Duration::from_secs(4) {
+        for t in topics {
+            let key = format!("teleop/{session}/{t}");
+            let mut valid = encode(&good(&session, 1, 0.5));
+            let payloads: Vec<Vec<u8>> = vec![
+                (0..(next() % 64)).map(|_| next() as u8).collect(), // random bytes
+                valid[..valid.len() / 2].to_vec(),                  // truncated
+                {
+                    let mut v = valid.clone();
+                    v[0] = 99;
+                    v
+                }, // wrong version
+                encode(&StateMsg {
+                    x_m: [f64::NAN, 0.0],
+                    ..good(&session, 2, 0.0)
+                }), // NaN
+                encode(&good(&session, 2, 1e6)),                    // absurd value
+                encode(&good("someone-else", 3_000, 0.1)),          // another session
+                encode(&good(&session, 90_000_000, 0.1)),           // from the future
+                {
+                    valid.truncate(valid.len());
+                    valid
+                }, // a stale replay
+            ];
+            for p in payloads {
+                z.put(&key, p).wait().unwrap();
+                sent += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(sent > 1000);
+    let s = json(&dir.join("summary.json"));
+    let dev = num(&s, "offline_comparison.max_deviation_m");
+    assert!(
+        dev <= 0.005,
+        "garbage changed the trajectory: {dev} m from the clean offline run"
+    );
+    for arm in ["master", "slave"] {
+        let r = json(&dir.join(format!("{arm}.json")));
+        let rejected = &r["inbox"]["rejected"];
+        for reason in ["version", "malformed", "value", "session", "time"] {
+            assert!(
+                rejected[reason].as_u64().unwrap_or(0) > 0,
+                "{arm}: nothing rejected as {reason}: {rejected}"
+            );
+        }
+        assert!(
+            num(&r, "inbox.stale") > 0.0,
+            "{arm}: the replays should count as stale"
+        );
+    }
+    let c = json(&dir.join("channel.json"));
+    for reason in ["version", "malformed", "value", "session", "time"] {
+        assert!(
+            c["rejected"][reason].as_u64().unwrap_or(0) > 0,
+            "emulator: nothing rejected as {reason}"
+        );
+    }
+}
