@@ -118,6 +118,7 @@ mod tests {
     #[test]
     fn loss_rate_is_close_to_the_configured_probability() {
         let mut d = Direction::new(
+            Side::Master,
             DelayProfile::Constant { delay_s: 0.1 },
             config(0.1, 0.0, Reorder::KeepOrder),
             0,
@@ -134,6 +135,7 @@ mod tests {
     fn keep_order_never_delivers_out_of_order_and_allow_does() {
         let run = |reorder| {
             let mut d = Direction::new(
+                Side::Master,
                 DelayProfile::Constant { delay_s: 0.1 },
                 config(0.0, 0.01, reorder),
                 0,

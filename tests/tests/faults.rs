@@ -57,7 +57,7 @@ fn scheduled_outages_are_detected_held_and_recovered() {
 fn a_dead_slave_is_detected_and_named() {
     let _rt = realtime_guard();
     let dir = scratch("faults-dead-slave");
-    let mut child = Command::new(teleop_bin())
+    let child = Command::new(teleop_bin())
         .current_dir(workspace())
         .args(["run", "--no-plots", "--out", dir.to_str().unwrap()])
         .stdout(Stdio::piped())
