@@ -269,12 +269,26 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.start()))?;
 
     let mut presence = ArmPresence::watch(&session, &keys)?;
-    let epoch = start::emulator_wait_for_arms(
+    // Listen to the raw states before deciding t = 0: if the arms are already running (this
+    // emulator was restarted under a live session), adopt their epoch instead of a new one.
+    let running = start::RunningEpoch::watch(&session, &keys, &args.session)?;
+    let fresh = start::emulator_wait_for_arms(
         &mut presence,
         clock.as_ref(),
         Duration::from_secs_f64(args.start_timeout_s),
         &stop,
     )?;
+    let epoch = match running.estimate(Duration::from_millis(300)) {
+        Some(e) => {
+            tracing::warn!(
+                "channel-emulator: the arms are already running; rejoining their session at t = {:.3} s",
+                (clock.now_unix_ns() as f64 - e as f64) * 1e-9
+            );
+            e
+        }
+        None => fresh,
+    };
+    drop(running);
     let start_msg = StartMsg {
         session: args.session.clone(),
         epoch_unix_ns: epoch,

@@ -197,3 +197,57 @@ pub fn announce(publisher: &zenoh::pubsub::Publisher<'_>, msg: &StartMsg) -> Res
         .wait()
         .map_err(|e| anyhow::anyhow!("announcing the start: {e}"))
 }
+
+/// The epoch of arms that are already running, estimated from their raw states: each sample is
+/// stamped just after its tick's deadline `epoch + t_send`, so `send_unix_ns - t_send` is the
+/// epoch plus the tick's lateness, and the smallest of a few dozen is the epoch within
+/// microseconds. Lets a restarted channel emulator rejoin a live session.
+pub struct RunningEpoch {
+    rx: mpsc::Receiver<u64>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl RunningEpoch {
+    /// Start watching `teleop/<session>/*/state`.
+    pub fn watch(
+        session: &zenoh::Session,
+        keys: &Keys,
+        session_name: &str,
+    ) -> Result<RunningEpoch> {
+        let (tx, rx) = mpsc::channel();
+        let name = session_name.to_string();
+        let sub = session
+            .declare_subscriber(keys.all_states())
+            .callback(move |sample| {
+                if let Ok(m) = decode::<crate::wire::StateMsg>(&sample.payload().to_bytes()) {
+                    if m.session == name && m.seq > 0 {
+                        let _ = tx.send(
+                            m.send_unix_ns
+                                .saturating_sub((m.t_send_s * 1e9).round() as u64),
+                        );
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_states()))?;
+        Ok(RunningEpoch { rx, _sub: sub })
+    }
+
+    /// The arms' epoch if they are publishing, waiting at most `wait` for their samples.
+    pub fn estimate(&self, wait: Duration) -> Option<u64> {
+        let deadline = Instant::now() + wait;
+        let mut best: Option<u64> = None;
+        let mut n = 0;
+        while n < 50 {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok(e) => {
+                    best = Some(best.map_or(e, |b| b.min(e)));
+                    n += 1;
+                }
+                Err(_) => break,
+            }
+        }
+        best
+    }
+}

@@ -268,3 +268,119 @@ fn garbage_on_the_live_topics_changes_nothing() {
         );
     }
 }
+
+/// The channel emulator is killed at about t = 5 s and started again 2 s later: it rejoins the
+/// running session (adopting the arms' epoch), both arms report the outage and hold, and the
+/// run completes and comes back to the offline trajectory.
+#[test]
+fn a_restarted_channel_emulator_rejoins_the_running_session() {
+    let _rt = realtime_guard();
+    let dir = scratch("faults-emulator-restart");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = format!("restart{}", std::process::id());
+    let scenario = dir.join("scenario.toml");
+    let sim = teleop(&[
+        "sim",
+        "--no-plots",
+        "--set",
+        "run.duration_s=16.0",
+        "--delay-model",
+        "sampled",
+        "--out",
+        dir.join("offline").to_str().unwrap(),
+    ]);
+    assert_success(&sim);
+    std::fs::copy(dir.join("offline").join("scenario.toml"), &scenario).unwrap();
+    let spawn = |role: &str| {
+        let log = std::fs::File::create(dir.join(format!("{role}.log"))).unwrap();
+        Command::new(teleop_bin())
+            .arg(role)
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(["--session", &session, "--out", dir.to_str().unwrap()])
+            .args([
+                if role == "channel-emulator" {
+                    "--listen"
+                } else {
+                    "--connect"
+                },
+                &endpoint,
+            ])
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .unwrap()
+    };
+    let mut emulator = spawn("channel-emulator");
+    let mut master = spawn("master");
+    let mut slave = spawn("slave");
+    std::thread::sleep(Duration::from_millis(5500));
+    emulator.kill().unwrap();
+    let _ = emulator.wait();
+    std::thread::sleep(Duration::from_secs(2));
+    let log2 = dir.join("channel-emulator.log");
+    let mut emulator = spawn("channel-emulator");
+    for (name, child) in [
+        ("master", &mut master),
+        ("slave", &mut slave),
+        ("channel-emulator", &mut emulator),
+    ] {
+        let status = child.wait().unwrap();
+        assert!(
+            status.success(),
+            "{name} failed; see {}",
+            dir.join(format!("{name}.log")).display()
+        );
+    }
+    let log = std::fs::read_to_string(&log2).unwrap();
+    assert!(
+        log.contains("rejoining their session"),
+        "the new emulator did not rejoin:\n{log}"
+    );
+    assert_success(&teleop(&["collect", "--no-plots", dir.to_str().unwrap()]));
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], true);
+    for arm in ["master", "slave"] {
+        assert!(
+            num(&s, &format!("faults.{arm}_link.outages")) >= 1.0,
+            "{arm} saw no outage"
+        );
+        let longest = num(&s, &format!("faults.{arm}_link.longest_outage_s"));
+        assert!(
+            (1.5..4.0).contains(&longest),
+            "{arm}: longest outage {longest} s"
+        );
+    }
+    // Back on track, within stated distances of the uninterrupted offline run: a 2.5-3.5 s
+    // outage while the operator moves the master leaves the pair elsewhere (about 65 mm in the
+    // runs so far, the paper's slave drifting slowly), but tracking each other again (the final
+    // |x_m - x_s| within 50 mm of the offline run's; about 28 mm more so far).
+    let (_, run) = csv_numbers(&dir.join("trajectory.csv"));
+    let (_, off) = csv_numbers(&dir.join("offline").join("trajectory.csv"));
+    let (a, b) = (run.last().unwrap(), off.last().unwrap());
+    let dist = ((a[1] - b[1]).hypot(a[2] - b[2])).max((a[3] - b[3]).hypot(a[4] - b[4]));
+    let e_run = (a[1] - a[3]).hypot(a[2] - a[4]);
+    let e_off = (b[1] - b[3]).hypot(b[2] - b[4]);
+    println!(
+        "final positions {:.1} mm from the uninterrupted offline run; final |e| {:.1} mm vs {:.1} mm offline",
+        dist * 1e3,
+        e_run * 1e3,
+        e_off * 1e3
+    );
+    assert!(
+        dist < 0.1,
+        "final positions {:.1} mm from the offline run",
+        dist * 1e3
+    );
+    assert!(
+        e_run < e_off + 0.05,
+        "final |e| {:.1} mm vs {:.1} mm offline",
+        e_run * 1e3,
+        e_off * 1e3
+    );
+}
