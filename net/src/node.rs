@@ -31,6 +31,34 @@ pub struct NodeArgs {
     pub sleep: SleepStrategy,
 }
 
+/// The whole `main` of a real-time program: parse its flags (as `name`), log, run, map the
+/// error to an exit code (2 bad input, 1 failure) and print its chain.
+pub fn program_main(
+    name: &'static str,
+    about: &'static str,
+    run: impl FnOnce(NodeArgs) -> Result<()>,
+) -> std::process::ExitCode {
+    use clap::{Args, Command, FromArgMatches};
+    let cmd = NodeArgs::augment_args(Command::new(name))
+        .about(about)
+        .version(env!("CARGO_PKG_VERSION"));
+    let args = match cmd
+        .try_get_matches()
+        .and_then(|m| NodeArgs::from_arg_matches(&m))
+    {
+        Ok(a) => a,
+        Err(e) => e.exit(),
+    };
+    init_logging();
+    match run(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            std::process::ExitCode::from(crate::exit::code_for(&e))
+        }
+    }
+}
+
 /// Log to stderr; `RUST_LOG` refines (default: info for our crates, warnings for Zenoh).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
