@@ -32,14 +32,14 @@ impl Provenance {
     }
 }
 
-/// The summary of an offline run.
+/// What every `summary.json` starts with.
 #[derive(Debug, Clone, Serialize)]
-pub struct SimSummary {
+pub struct SummaryHead {
     /// Scenario name.
     pub scenario: String,
-    /// `sim`.
+    /// `sim` or `run`.
     pub kind: &'static str,
-    /// `continuous` or `sampled`.
+    /// `continuous` or `sampled` (a distributed run is always `sampled`).
     pub delay_model: &'static str,
     /// The slave's gravity mode.
     pub slave_gravity: &'static str,
@@ -47,6 +47,33 @@ pub struct SimSummary {
     pub master_gravity: &'static str,
     /// The run finished.
     pub completed: bool,
+}
+
+impl SummaryHead {
+    /// The head of a summary of `sc`.
+    pub fn of(
+        sc: &common::scenario::Scenario,
+        kind: &'static str,
+        model: common::sim::DelayModel,
+        completed: bool,
+    ) -> Self {
+        SummaryHead {
+            scenario: sc.name.clone(),
+            kind,
+            delay_model: model.name(),
+            slave_gravity: sc.slave.gravity_mode.name(),
+            master_gravity: sc.master.gravity_mode.name(),
+            completed,
+        }
+    }
+}
+
+/// The summary of an offline run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimSummary {
+    /// Scenario, kind, model, modes, completion.
+    #[serde(flatten)]
+    pub head: SummaryHead,
     /// The figures.
     #[serde(flatten)]
     pub metrics: RunMetrics,

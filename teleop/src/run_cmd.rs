@@ -303,18 +303,10 @@ pub struct OfflineComparison {
 /// The summary of a distributed run.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
-    /// Scenario name.
-    pub scenario: String,
-    /// `run`.
-    pub kind: &'static str,
-    /// Always `sampled`: the network delivers samples.
-    pub delay_model: &'static str,
-    /// The slave's gravity mode.
-    pub slave_gravity: &'static str,
-    /// The master's gravity mode.
-    pub master_gravity: &'static str,
-    /// The run finished.
-    pub completed: bool,
+    /// Scenario, kind, model (always `sampled`: the network delivers samples), modes,
+    /// completion.
+    #[serde(flatten)]
+    pub head: output::SummaryHead,
     /// The figures.
     #[serde(flatten)]
     pub metrics: RunMetrics,
@@ -426,13 +418,9 @@ pub fn summarize(
         rows.iter().map(|r| (r.x_m, r.x_s)),
         offline.rows.iter().map(|r| (r.x_m, r.x_s)),
     );
+    let completed = m_rep.completed && s_rep.completed && c_rep.completed;
     let summary = RunSummary {
-        scenario: sc.name.clone(),
-        kind: "run",
-        delay_model: DelayModel::Sampled.name(),
-        slave_gravity: sc.slave.gravity_mode.name(),
-        master_gravity: sc.master.gravity_mode.name(),
-        completed: m_rep.completed && s_rep.completed && c_rep.completed,
+        head: output::SummaryHead::of(sc, "run", DelayModel::Sampled, completed),
         metrics,
         timing: TimingPair {
             master: TimingSummary::of(&m_rep),
@@ -499,8 +487,8 @@ pub fn run(args: RunArgs) -> Result<()> {
 fn print_run_summary(s: &RunSummary) {
     println!(
         "{} (slave gravity {}, distributed over Zenoh){}",
-        s.scenario,
-        s.slave_gravity,
+        s.head.scenario,
+        s.head.slave_gravity,
         s.wall_time_s
             .map_or(String::new(), |w| format!(": {w:.1} s wall time"))
     );
@@ -641,7 +629,7 @@ pub fn collect(args: CollectArgs) -> Result<()> {
         crate::report::render(dir)?;
     }
     println!("  wrote {}", dir.display());
-    if !summary.completed {
+    if !summary.head.completed {
         bail!(
             "the run did not complete: see master.json, slave.json and channel.json in {}",
             dir.display()

@@ -96,12 +96,7 @@ pub fn simulate_to_dir(
     output::prepare_dir(dir, loaded)?;
     trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
     let summary = SimSummary {
-        scenario: sc.name.clone(),
-        kind: "sim",
-        delay_model: model.name(),
-        slave_gravity: sc.slave.gravity_mode.name(),
-        master_gravity: sc.master.gravity_mode.name(),
-        completed: true,
+        head: output::SummaryHead::of(sc, "sim", model, true),
         metrics: out.metrics,
         faults: out.faults,
         wall_time_s,
