@@ -339,25 +339,30 @@ fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFini
         let xs = ks.forward(ss.q_rad());
         hm.x_m.push(xm);
         hs.x_m.push(xs);
-        let rm = hs.read(t - sc.ts.delay_s(t), t, xs);
-        let rs = hm.read(t - sc.tm.delay_s(t), t, xm);
-        if i % sc.log_every == 0 || i == sc.steps {
-            rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
+        // Time-only inputs at the three distinct stage times; the first is also t itself.
+        let times = rk4::stage_times(t, sc.dt_s);
+        let tm = times.map(|t| sc.tm.delay_s(t));
+        let ts = times.map(|t| sc.ts.delay_s(t));
+        let log = i % sc.log_every == 0 || i == sc.steps;
+        let limited =
+            sc.master.controller.tau_max_nm.is_some() || sc.slave.controller.tau_max_nm.is_some();
+        if log || (limited && i < sc.steps) {
+            let rm = hs.read(t - ts[0], t, xs);
+            let rs = hm.read(t - tm[0], t, xm);
+            if log {
+                rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
+            }
+            if limited && i < sc.steps {
+                faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
+                faults.slave_saturated_ticks += slave.saturates(&ss, rs) as u64;
+            }
         }
         if i == sc.steps {
             break;
         }
-        if sc.master.controller.tau_max_nm.is_some() || sc.slave.controller.tau_max_nm.is_some() {
-            faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
-            faults.slave_saturated_ticks += slave.saturates(&ss, rs) as u64;
-        }
         let mut y = SVector::<f64, 12>::zeros();
         y.fixed_rows_mut::<6>(0).copy_from(&sm.0);
         y.fixed_rows_mut::<6>(6).copy_from(&ss.0);
-        // Time-only inputs at the three distinct stage times.
-        let times = rk4::stage_times(t, sc.dt_s);
-        let tm = times.map(|t| sc.tm.delay_s(t));
-        let ts = times.map(|t| sc.ts.delay_s(t));
         let ff_m = times.map(|t| master.operator.feedforward_n(t));
         let ff_s = times.map(|t| slave.operator.feedforward_n(t));
         let y = rk4::step_indexed(
