@@ -19,6 +19,7 @@ use common::delay::DelayLine;
 use common::Side;
 use net::clock::{Clock, SystemClock};
 use net::node::{NodeArgs, StopFlag};
+use net::secure::Identity;
 use net::session::{self, Keys, DEFAULT_ENDPOINT};
 use net::start::{self, ArmPresence, ANNOUNCE_PERIOD_MS};
 use net::stats::{spread, Spread};
@@ -256,7 +257,11 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     // The run folder's resolved scenario: whoever collects the run (`teleop collect`) reads it.
     write_if_changed(&args.out.join("scenario.toml"), &loaded.resolved_toml)?;
-    let session = session::open(args.zenoh.config(&[], &[DEFAULT_ENDPOINT])?)?;
+    let session = session::open(args.zenoh.config(
+        Identity::ChannelEmulator,
+        &[],
+        &[DEFAULT_ENDPOINT],
+    )?)?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive("channel"))

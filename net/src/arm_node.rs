@@ -9,6 +9,7 @@ use crate::clock::{Clock, SystemClock};
 use crate::exit::BadInput;
 use crate::inbox::{Inbox, InboxReport};
 use crate::node::{NodeArgs, StopFlag};
+use crate::secure::Identity;
 use crate::session::{self, Keys, DEFAULT_ENDPOINT};
 use crate::start;
 use crate::stats::{spread, Spread};
@@ -117,7 +118,11 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
-    let session = session::open(args.zenoh.config(&[DEFAULT_ENDPOINT], &[])?)?;
+    let session = session::open(args.zenoh.config(
+        Identity::of_side(side),
+        &[DEFAULT_ENDPOINT],
+        &[],
+    )?)?;
     let publisher = session
         .declare_publisher(keys.state(side))
         .express(true)

@@ -4,6 +4,7 @@
 //!
 //! - [`wire`]: the one place that knows the byte format of a message (version byte + bincode 2).
 //! - [`session`]: Zenoh flags, configuration and key expressions.
+//! - [`secure`]: TLS with mutual authentication and the access-control rules by identity.
 //! - [`start`]: the coordinated start (liveliness tokens, epoch announcement).
 //! - [`clock`]: the seam through which every clock reading and every sleep goes.
 //! - [`inbox`]: validation and hold of an arm's delayed input.
@@ -19,6 +20,7 @@ pub mod exit;
 pub mod inbox;
 pub mod node;
 pub mod scenario_args;
+pub mod secure;
 pub mod session;
 pub mod start;
 pub mod stats;

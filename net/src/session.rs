@@ -2,6 +2,7 @@
 //! make, and the names of the topics.
 
 use crate::exit::BadInput;
+use crate::secure::Identity;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -25,6 +26,11 @@ pub struct ZenohArgs {
     /// Enable multicast scouting (off by default: endpoints are explicit).
     #[arg(long)]
     pub multicast_scouting: bool,
+    /// Secure mode: TLS with mutual authentication and access control by identity, with the
+    /// certificates `teleop certs DIR` made. Endpoints must then be `tls/...` (the defaults
+    /// become `tls/127.0.0.1:7447`).
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
 }
 
 /// Zenoh session mode.
@@ -43,10 +49,12 @@ pub enum Mode {
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
 impl ZenohArgs {
-    /// Build the Zenoh configuration. `default_connect` / `default_listen` apply when the
-    /// user gave neither `--connect` nor `--listen` nor a config file.
+    /// Build the Zenoh configuration of program `who`. `default_connect` / `default_listen`
+    /// apply when the user gave neither `--connect` nor `--listen` nor a config file (in
+    /// secure mode with `tls/` in place of `tcp/`).
     pub fn config(
         &self,
+        who: Identity,
         default_connect: &[&str],
         default_listen: &[&str],
     ) -> Result<zenoh::Config> {
@@ -76,14 +84,30 @@ impl ZenohArgs {
         }
         let explicit =
             !self.connect.is_empty() || !self.listen.is_empty() || self.zenoh_config.is_some();
+        let secure = self.tls.is_some();
+        let default = |list: &[&str]| -> Vec<String> {
+            list.iter()
+                .map(|s| match s.strip_prefix("tcp/") {
+                    Some(addr) if secure => format!("quic/{addr}"),
+                    _ => s.to_string(),
+                })
+                .collect()
+        };
         let (connect, listen): (Vec<String>, Vec<String>) = if explicit {
             (self.connect.clone(), self.listen.clone())
         } else {
-            (
-                default_connect.iter().map(|s| s.to_string()).collect(),
-                default_listen.iter().map(|s| s.to_string()).collect(),
-            )
+            (default(default_connect), default(default_listen))
         };
+        if secure {
+            for (flag, list) in [("--connect", &connect), ("--listen", &listen)] {
+                if let Some(e) = list.iter().find(|e| !e.starts_with("quic/")) {
+                    return Err(BadInput(format!(
+                        "{flag} {e}: secure mode (--tls) takes quic/ endpoints only"
+                    ))
+                    .into());
+                }
+            }
+        }
         if !connect.is_empty() {
             set(
                 &mut config,
@@ -98,12 +122,19 @@ impl ZenohArgs {
                     .into(),
             )?;
         }
-        if !listen.is_empty() {
+        if !listen.is_empty() || (secure && self.zenoh_config.is_none()) {
+            // In secure mode an empty list matters: it replaces Zenoh's default plain-TCP
+            // listener of a peer, which would be a way around the emulator.
             set(
                 &mut config,
                 "listen/endpoints",
                 serde_json::to_string(&listen)?,
             )?;
+        }
+        if let Some(dir) = &self.tls {
+            for (key, value) in crate::secure::zenoh_settings(who, dir)? {
+                set(&mut config, &key, value)?;
+            }
         }
         Ok(config)
     }

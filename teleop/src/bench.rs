@@ -330,7 +330,7 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
             mode: Mode::Peer,
             ..Default::default()
         };
-        let session_z = net::session::open(z.config(&[], &[])?)?;
+        let session_z = net::session::open(z.config(net::secure::Identity::Observer, &[], &[])?)?;
         let keys = Keys::new(&session)?;
         let clock = Arc::new(SystemClock::new(SleepStrategy::SleepSpin));
         let errors = Arc::new(Mutex::new(Vec::<f64>::with_capacity(

@@ -3,6 +3,7 @@
 //! No physics here: that is `common`'s.
 
 mod bench;
+mod certs;
 mod output;
 mod paper;
 mod progress;
@@ -38,6 +39,8 @@ enum Command {
     /// Merge the logs of a distributed run started by hand (three terminals, compose) into
     /// trajectory.csv, summary.json and figures.
     Collect(run_cmd::CollectArgs),
+    /// Make a CA and one certificate per program for the secure mode (`--tls DIR`).
+    Certs(certs::CertsArgs),
     /// Succeed if an address accepts TCP connections (compose healthchecks).
     #[command(hide = true)]
     Healthcheck(run_cmd::HealthcheckArgs),
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report::run(args),
         Command::Collect(args) => run_cmd::collect(args),
         Command::Healthcheck(args) => run_cmd::healthcheck(args),
+        Command::Certs(args) => certs::run(args),
         Command::Paper(args) => paper::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Bench(args) => bench::run(args),

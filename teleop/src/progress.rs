@@ -28,18 +28,24 @@ pub struct Progress {
 }
 
 impl Progress {
-    /// Start watching `session` on `endpoint`, if stdout is a terminal.
-    pub fn start(endpoint: &str, session: &str, duration_s: f64) -> Option<Progress> {
+    /// Start watching `session` on `endpoint` (in secure mode as the `observer`), if stdout
+    /// is a terminal.
+    pub fn start(
+        endpoint: &str,
+        tls: Option<&std::path::Path>,
+        session: &str,
+        duration_s: f64,
+    ) -> Option<Progress> {
         if !std::io::stdout().is_terminal() {
             return None;
         }
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"peer\"").ok()?;
-        config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .ok()?;
-        config
-            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        let args = net::session::ZenohArgs {
+            connect: vec![endpoint.to_string()],
+            tls: tls.map(|p| p.to_path_buf()),
+            ..Default::default()
+        };
+        let config = args
+            .config(net::secure::Identity::Observer, &[], &[])
             .ok()?;
         let z = zenoh::open(config).wait().ok()?;
         let keys = Keys::new(session).ok()?;

@@ -45,6 +45,10 @@ pub struct RunArgs {
     /// Loopback port of the channel emulator (default: a free one).
     #[arg(long)]
     pub port: Option<u16>,
+    /// Secure mode: TLS with mutual authentication and access control, with the certificates
+    /// `teleop certs DIR` made (each program presents its own).
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
 }
 
 /// The three roles, in start order.
@@ -104,6 +108,8 @@ pub struct Launch {
     pub sleep: SleepStrategy,
     /// Port of the emulator's listener on loopback (`None`: a free one).
     pub port: Option<u16>,
+    /// Certificate folder of the secure mode (`None`: plain TCP).
+    pub tls: Option<PathBuf>,
     /// How long the survivors get to notice a dead program before they are stopped too, s:
     /// the samples it sent last are still in flight for up to the delay bound.
     pub grace_s: f64,
@@ -118,6 +124,7 @@ impl Launch {
             start_timeout_s: 30.0,
             sleep: SleepStrategy::default(),
             port: None,
+            tls: None,
             grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
         }
     }
@@ -136,7 +143,10 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
         Some(p) => p,
         None => free_port()?,
     };
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = match &launch.tls {
+        Some(_) => format!("quic/127.0.0.1:{port}"),
+        None => format!("tcp/127.0.0.1:{port}"),
+    };
     let scenario = dir.join("scenario.toml");
     let mut children: Vec<Running> = Vec::new();
     for role in ROLES {
@@ -165,6 +175,12 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
                 "--connect"
             })
             .arg(&endpoint)
+            .args(
+                launch
+                    .tls
+                    .iter()
+                    .flat_map(|d| [std::ffi::OsStr::new("--tls"), d.as_os_str()]),
+            )
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)
             .stderr(file);
@@ -173,7 +189,8 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
             .with_context(|| format!("starting the {role} process"))?;
         children.push(Running { role, child, log });
     }
-    let progress = crate::progress::Progress::start(&endpoint, session, duration_s);
+    let progress =
+        crate::progress::Progress::start(&endpoint, launch.tls.as_deref(), session, duration_s);
     let mut done = [false; 3];
     loop {
         if let Some(p) = &progress {
@@ -469,10 +486,17 @@ pub fn run(args: RunArgs) -> Result<()> {
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
     );
+    if let Some(tls) = &args.tls {
+        // Refuse a folder without every program's files before anything is written.
+        for who in net::secure::Identity::ALL {
+            who.files(tls).check()?;
+        }
+    }
     let launch = Launch {
         start_timeout_s: args.start_timeout_s,
         sleep: args.sleep,
         port: args.port,
+        tls: args.tls.clone(),
         ..Launch::new(sc, session)
     };
     let summary = run_to_dir(&loaded, &dir, &launch)?;
@@ -642,20 +666,49 @@ pub fn collect(args: CollectArgs) -> Result<()> {
 #[derive(Debug, clap::Args)]
 pub struct HealthcheckArgs {
     /// Address that must accept a TCP connection, e.g. `127.0.0.1:7447`.
-    #[arg(long)]
-    pub tcp: String,
+    #[arg(long, conflicts_with = "zenoh", required_unless_present = "zenoh")]
+    pub tcp: Option<String>,
+    /// Zenoh endpoint that must accept a session, e.g. `quic/127.0.0.1:7447` (in secure mode,
+    /// with `--tls`, as the observer).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub zenoh: Option<String>,
+    /// Certificate folder for `--zenoh` in secure mode.
+    #[arg(long, value_name = "DIR", requires = "zenoh")]
+    pub tls: Option<PathBuf>,
 }
 
-/// `teleop healthcheck --tcp ADDR`: succeed if `ADDR` accepts a TCP connection within 1 s (the
-/// compose healthcheck of the channel emulator; images have no shell).
+/// `teleop healthcheck`: succeed if `--tcp ADDR` accepts a TCP connection within 1 s, or if a
+/// Zenoh client session to `--zenoh ENDPOINT` opens within 2 s (the compose healthcheck of
+/// the channel emulator; images have no shell).
 pub fn healthcheck(args: HealthcheckArgs) -> Result<()> {
     use std::net::ToSocketAddrs;
-    let addr = args
-        .tcp
+    if let Some(endpoint) = args.zenoh {
+        let z = net::session::ZenohArgs {
+            connect: vec![endpoint.clone()],
+            mode: net::session::Mode::Client,
+            tls: args.tls,
+            ..Default::default()
+        };
+        let mut config = z.config(net::secure::Identity::Observer, &[], &[])?;
+        for (key, value) in [
+            ("connect/timeout_ms", "2000"),
+            ("connect/exit_on_failure", "true"),
+        ] {
+            config
+                .insert_json5(key, value)
+                .map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
+        }
+        let session = net::session::open(config)
+            .with_context(|| format!("opening a Zenoh session to {endpoint}"))?;
+        drop(session);
+        return Ok(());
+    }
+    let tcp = args.tcp.unwrap_or_default();
+    let addr = tcp
         .to_socket_addrs()
-        .map_err(|e| net::exit::BadInput(format!("--tcp {}: {e}", args.tcp)))?
+        .map_err(|e| net::exit::BadInput(format!("--tcp {tcp}: {e}")))?
         .next()
-        .ok_or_else(|| net::exit::BadInput(format!("--tcp {}: no address", args.tcp)))?;
+        .ok_or_else(|| net::exit::BadInput(format!("--tcp {tcp}: no address")))?;
     std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(1))
         .with_context(|| format!("connecting to {addr}"))?;
     Ok(())

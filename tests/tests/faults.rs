@@ -153,7 +153,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
         .unwrap()
         .port();
     let session = format!("garbage{}", std::process::id());
-    let mut child = Command::new(teleop_bin())
+    let child = Command::new(teleop_bin())
         .current_dir(workspace())
         .args([
             "run",

@@ -1,0 +1,331 @@
+//! Secure mode: Zenoh over TLS with mutual authentication, and access control by identity.
+//!
+//! Every program presents a certificate signed by the run's CA; its identity is the
+//! certificate's common name (`master`, `slave`, `channel-emulator`, `observer`).
+//! `teleop certs DIR` makes the CA and the certificates ([`Identity::files`] names them).
+//!
+//! Who may do what is written down once, here, as Zenoh access-control rules, with
+//! `default_permission = deny` on every node:
+//!
+//! | identity           | may put                          | receives (egress from the emulator)        |
+//! |--------------------|----------------------------------|--------------------------------------------|
+//! | `master`           | `teleop/*/master/state`          | `start`, `slave/state/delayed`             |
+//! | `slave`            | `teleop/*/slave/state`           | `start`, `master/state/delayed`            |
+//! | `channel-emulator` | `start`, `*/state/delayed`       | the arms' raw states                       |
+//! | `observer`         | nothing                          | raw and delayed states (the live view)     |
+//!
+//! The emulator enforces the table on what enters it; each arm enforces its own row again on
+//! what enters the arm (only `channel-emulator` may put its delayed input), so a peer that
+//! reaches an arm some other way gets nothing in either. In secure mode the arms open no
+//! listener of their own and do not follow gossip: the emulator is their only link.
+
+use crate::exit::BadInput;
+use anyhow::Result;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// Who a program is, as its certificate says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Identity {
+    /// The master arm.
+    Master,
+    /// The slave arm.
+    Slave,
+    /// The relay that applies the delays.
+    ChannelEmulator,
+    /// A read-only watcher (the live view of `teleop run`).
+    Observer,
+}
+
+impl Identity {
+    /// Every identity `teleop certs` issues a certificate for.
+    pub const ALL: [Identity; 4] = [
+        Identity::Master,
+        Identity::Slave,
+        Identity::ChannelEmulator,
+        Identity::Observer,
+    ];
+
+    /// The certificate's common name, which is also the file stem and the compose service.
+    pub fn name(self) -> &'static str {
+        match self {
+            Identity::Master => "master",
+            Identity::Slave => "slave",
+            Identity::ChannelEmulator => "channel-emulator",
+            Identity::Observer => "observer",
+        }
+    }
+
+    /// The identity of an arm.
+    pub fn of_side(side: common::Side) -> Identity {
+        match side {
+            common::Side::Master => Identity::Master,
+            common::Side::Slave => Identity::Slave,
+        }
+    }
+
+    /// The files of this identity in a certificate folder.
+    pub fn files(self, dir: &Path) -> CertFiles {
+        CertFiles {
+            ca: dir.join(CA_FILE),
+            cert: dir.join(format!("{}.pem", self.name())),
+            key: dir.join(format!("{}.key", self.name())),
+        }
+    }
+}
+
+/// The CA certificate every program trusts (the CA's key is not kept).
+pub const CA_FILE: &str = "ca.pem";
+
+/// The three files a program needs.
+#[derive(Debug, Clone)]
+pub struct CertFiles {
+    /// The CA certificate (PEM).
+    pub ca: PathBuf,
+    /// This program's certificate (PEM).
+    pub cert: PathBuf,
+    /// This program's private key (PEM, PKCS#8).
+    pub key: PathBuf,
+}
+
+impl CertFiles {
+    /// Refuse a folder that lacks one of the files, naming it.
+    pub fn check(&self) -> Result<()> {
+        for f in [&self.ca, &self.cert, &self.key] {
+            if !f.is_file() {
+                return Err(BadInput(format!(
+                    "--tls: {} not found (make the certificates with `teleop certs DIR`)",
+                    f.display()
+                ))
+                .into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The Zenoh settings of secure mode for `who`: TLS with mutual authentication (each side
+/// verifies the other's chain against the CA, the client also the server's name) and the
+/// access-control rules of [`acl`]. Returned as (key, JSON5 value) pairs for
+/// `Config::insert_json5`.
+pub fn zenoh_settings(who: Identity, dir: &Path) -> Result<Vec<(String, String)>> {
+    let files = who.files(dir);
+    files.check()?;
+    let path = |p: &Path| -> Result<String> {
+        let abs = std::fs::canonicalize(p)
+            .map_err(|e| BadInput(format!("--tls: {}: {e}", p.display())))?;
+        Ok(serde_json::to_string(&abs.to_string_lossy())?)
+    };
+    let tls = "transport/link/tls";
+    let mut out = vec![
+        (format!("{tls}/root_ca_certificate"), path(&files.ca)?),
+        (format!("{tls}/listen_certificate"), path(&files.cert)?),
+        (format!("{tls}/listen_private_key"), path(&files.key)?),
+        (format!("{tls}/connect_certificate"), path(&files.cert)?),
+        (format!("{tls}/connect_private_key"), path(&files.key)?),
+        (format!("{tls}/enable_mtls"), "true".into()),
+        (format!("{tls}/verify_name_on_connect"), "true".into()),
+        ("access_control".into(), acl(who).to_string()),
+    ];
+    if who != Identity::ChannelEmulator {
+        out.push(("scouting/gossip/enabled".into(), "false".into()));
+    }
+    Ok(out)
+}
+
+fn rule(id: &str, flow: &str, messages: &[&str], key_exprs: &[String]) -> Value {
+    json!({
+        "id": id,
+        "permission": "allow",
+        "flows": [flow],
+        "messages": messages,
+        "key_exprs": key_exprs,
+    })
+}
+
+fn subject(who: Identity) -> Value {
+    json!({ "id": who.name(), "cert_common_names": [who.name()] })
+}
+
+fn keys(list: &[&str]) -> Vec<String> {
+    list.iter().map(|k| format!("teleop/*/{k}")).collect()
+}
+
+/// Declarations are metadata (who subscribes to what, who is alive); they carry no samples.
+const DECLARATIONS: [&str; 3] = [
+    "declare_subscriber",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+];
+
+/// The access-control configuration of `who`'s own Zenoh node (`default_permission = deny`).
+pub fn acl(who: Identity) -> Value {
+    let all = vec!["teleop/**".to_string()];
+    let (rules, subjects, policies) = match who {
+        Identity::ChannelEmulator => {
+            let mut rules = vec![rule("declarations-out", "egress", &DECLARATIONS, &all)];
+            let mut policies = Vec::new();
+            for arm in [common::Side::Master, common::Side::Slave] {
+                let (me, other) = (arm.name(), arm.other().name());
+                let put = format!("{me}-puts-its-state");
+                let sub = format!("{me}-subscribes");
+                let tok = format!("{me}-is-alive");
+                let out = format!("to-{me}");
+                rules.push(rule(
+                    &put,
+                    "ingress",
+                    &["put"],
+                    &keys(&[&format!("{me}/state")]),
+                ));
+                rules.push(rule(
+                    &sub,
+                    "ingress",
+                    &["declare_subscriber"],
+                    &keys(&["start", &format!("{other}/state/delayed")]),
+                ));
+                rules.push(rule(
+                    &tok,
+                    "ingress",
+                    &["liveliness_token"],
+                    &keys(&[&format!("alive/{me}")]),
+                ));
+                rules.push(rule(
+                    &out,
+                    "egress",
+                    &["put"],
+                    &keys(&["start", &format!("{other}/state/delayed")]),
+                ));
+                policies.push(json!({
+                    "subjects": [me],
+                    "rules": [put, sub, tok, out, "declarations-out"],
+                }));
+            }
+            let watched = keys(&["*/state", "*/state/delayed"]);
+            rules.push(rule(
+                "observer-subscribes",
+                "ingress",
+                &["declare_subscriber"],
+                &watched,
+            ));
+            rules.push(rule("to-observer", "egress", &["put"], &watched));
+            policies.push(json!({
+                "subjects": ["observer"],
+                "rules": ["observer-subscribes", "to-observer", "declarations-out"],
+            }));
+            let subjects = vec![
+                subject(Identity::Master),
+                subject(Identity::Slave),
+                subject(Identity::Observer),
+            ];
+            (rules, subjects, policies)
+        }
+        Identity::Master | Identity::Slave => {
+            let side = if who == Identity::Master {
+                common::Side::Master
+            } else {
+                common::Side::Slave
+            };
+            let (me, other) = (side.name(), side.other().name());
+            let inputs = keys(&["start", &format!("{other}/state/delayed")]);
+            let rules = vec![
+                rule("from-emulator", "ingress", &["put"], &inputs),
+                rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
+                rule(
+                    "to-emulator",
+                    "egress",
+                    &["put"],
+                    &keys(&[&format!("{me}/state")]),
+                ),
+                rule(
+                    "own-declarations",
+                    "egress",
+                    &["declare_subscriber"],
+                    &inputs,
+                ),
+                rule(
+                    "own-token",
+                    "egress",
+                    &["liveliness_token"],
+                    &keys(&[&format!("alive/{me}")]),
+                ),
+            ];
+            let policies = vec![json!({
+                "subjects": ["channel-emulator"],
+                "rules": ["from-emulator", "emulator-declarations", "to-emulator",
+                          "own-declarations", "own-token"],
+            })];
+            (rules, vec![subject(Identity::ChannelEmulator)], policies)
+        }
+        Identity::Observer => {
+            let watched = keys(&["*/state", "*/state/delayed"]);
+            let rules = vec![
+                rule("from-emulator", "ingress", &["put"], &watched),
+                rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
+                rule(
+                    "own-declarations",
+                    "egress",
+                    &["declare_subscriber"],
+                    &watched,
+                ),
+            ];
+            let policies = vec![json!({
+                "subjects": ["channel-emulator"],
+                "rules": ["from-emulator", "emulator-declarations", "own-declarations"],
+            })];
+            (rules, vec![subject(Identity::ChannelEmulator)], policies)
+        }
+    };
+    json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Zenoh itself accepts every node's rules (its own parser, not ours).
+    #[test]
+    fn zenoh_accepts_every_acl() {
+        for who in Identity::ALL {
+            let mut c = zenoh::Config::default();
+            c.insert_json5("access_control", &acl(who).to_string())
+                .unwrap_or_else(|e| panic!("{}: {e}", who.name()));
+        }
+    }
+
+    /// Only the emulator's own node lets an arm's raw state in, and only from that arm.
+    #[test]
+    fn emulator_admits_each_state_only_from_its_arm() {
+        let a = acl(Identity::ChannelEmulator);
+        let rules = a["rules"].as_array().unwrap();
+        let puts_in: Vec<&Value> = rules
+            .iter()
+            .filter(|r| r["flows"][0] == "ingress" && r["messages"][0] == "put")
+            .collect();
+        assert_eq!(puts_in.len(), 2);
+        for r in puts_in {
+            let keys: Vec<&str> = r["key_exprs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|k| k.as_str().unwrap())
+                .collect();
+            assert!(keys
+                .iter()
+                .all(|k| !k.contains("delayed") && !k.contains("**")));
+        }
+    }
+
+    #[test]
+    fn a_missing_file_is_named() {
+        let dir = std::env::temp_dir().join("teleop-secure-missing-certs");
+        let err = zenoh_settings(Identity::Slave, &dir).unwrap_err();
+        assert!(err.to_string().contains("ca.pem"), "{err}");
+        assert_eq!(crate::exit::code_for(&err), crate::exit::BAD_INPUT);
+    }
+}

@@ -1,0 +1,291 @@
+//! Secure mode: the three programs over Zenoh/QUIC (TLS 1.3) with mutual authentication and
+//! access control by certificate identity. Strangers are let in by nothing; insiders can only
+//! put what their identity allows; the run is the run a plain one gives.
+//!
+//! The intruders below are Zenoh sessions of this test process with hand-made configurations:
+//! TLS settings only, and no access-control rules of their own (which would otherwise filter
+//! their own forged puts and prove nothing).
+
+use net::wire::{decode, encode, StateMsg};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tests::{assert_success, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace};
+use zenoh::Wait;
+
+/// A Zenoh configuration for `endpoint` with the given TLS files and nothing else.
+fn intruder_config(
+    mode: &str,
+    endpoint: &str,
+    ca: &Path,
+    identity: Option<(&Path, &Path)>,
+) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    let q = |p: &Path| format!("{:?}", p.canonicalize().unwrap().to_string_lossy());
+    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
+    set("mode", format!("{mode:?}"));
+    set("scouting/multicast/enabled", "false".into());
+    set("listen/endpoints", "[]".into());
+    set("connect/endpoints", format!("[{endpoint:?}]"));
+    set("connect/timeout_ms", "3000".into());
+    set("connect/exit_on_failure", "true".into());
+    set("transport/link/tls/root_ca_certificate", q(ca));
+    if let Some((cert, key)) = identity {
+        set("transport/link/tls/enable_mtls", "true".into());
+        set("transport/link/tls/connect_certificate", q(cert));
+        set("transport/link/tls/connect_private_key", q(key));
+    }
+    c
+}
+
+fn certs(dir: &Path) {
+    assert_success(&teleop(&["certs", dir.to_str().unwrap()]));
+}
+
+fn sum(v: &serde_json::Value) -> u64 {
+    v.as_object()
+        .map(|m| m.values().filter_map(|x| x.as_u64()).sum())
+        .unwrap_or(0)
+}
+
+#[test]
+fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
+    let _rt = realtime_guard();
+    let dir = scratch("secure-run");
+    let ours = scratch("secure-certs");
+    let theirs = scratch("secure-foreign-certs");
+    certs(&ours);
+    certs(&theirs);
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("quic/127.0.0.1:{port}");
+    let session = format!("secure{}", std::process::id());
+    let child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--no-plots", "--set", "run.duration_s=14.0"])
+        .args(["--session", &session, "--port", &port.to_string()])
+        .args([
+            "--tls",
+            ours.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let ca = ours.join("ca.pem");
+    let files = |d: &Path, who: &str| (d.join(format!("{who}.pem")), d.join(format!("{who}.key")));
+
+    // 2. Valid certificates of the other programs (master, slave, the observer) from peers
+    //    that are not those programs: they connect, but every put onto an arm's delayed input
+    //    is refused by access control. The forgeries are plausible (right session, the latest
+    //    sequence number plus one, a position 0.2 m off): delivered, they would be accepted.
+    let mut intruders = Vec::new();
+    for who in ["master", "slave", "observer"] {
+        let (cert, key) = files(&ours, who);
+        let z = zenoh::open(intruder_config(
+            "client",
+            &endpoint,
+            &ca,
+            Some((&cert, &key)),
+        ))
+        .wait()
+        .unwrap_or_else(|e| panic!("a peer with the {who} certificate could not connect: {e}"));
+        intruders.push((who, z));
+    }
+    // The master's certificate may read the slave's delayed state: a template for forgeries.
+    let latest: Arc<Mutex<Option<StateMsg>>> = Arc::default();
+    let _tap = {
+        let latest = latest.clone();
+        intruders[0]
+            .1
+            .declare_subscriber(format!("teleop/{session}/slave/state/delayed"))
+            .callback(move |s| {
+                if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
+                    *latest.lock().unwrap() = Some(m);
+                }
+            })
+            .wait()
+            .unwrap()
+    };
+    // 1. Meanwhile, strangers: no certificate, or a certificate of another CA (even one that
+    //    says "master"): the emulator refuses the handshake, so a client session cannot open.
+    //    Over plain TCP nothing listens at all.
+    let strangers = {
+        let (ca, endpoint, theirs) = (ca.clone(), endpoint.clone(), theirs.clone());
+        std::thread::spawn(move || {
+            let (fc, fk) = (theirs.join("master.pem"), theirs.join("master.key"));
+            let tcp = endpoint.replace("quic/", "tcp/");
+            let mut let_in = Vec::new();
+            for (what, endpoint, identity) in [
+                ("no certificate", &endpoint, None),
+                (
+                    "another CA's master certificate",
+                    &endpoint,
+                    Some((fc.as_path(), fk.as_path())),
+                ),
+                ("plain TCP", &tcp, None),
+            ] {
+                let opened = zenoh::open(intruder_config("client", endpoint, &ca, identity)).wait();
+                if opened.is_ok() {
+                    let_in.push(what);
+                }
+            }
+            let_in
+        })
+    };
+    let started = Instant::now();
+    let mut forged = 0u64;
+    while started.elapsed() < Duration::from_secs(8) {
+        let template = latest.lock().unwrap().clone();
+        for (who, z) in &intruders {
+            let Some(t) = &template else { continue };
+            for side in ["master", "slave"] {
+                let fake = StateMsg {
+                    seq: t.seq + 1,
+                    x_m: [t.x_m[0] + 0.2, t.x_m[1] + 0.2],
+                    ..t.clone()
+                };
+                z.put(
+                    format!("teleop/{session}/{side}/state/delayed"),
+                    encode(&fake),
+                )
+                .wait()
+                .unwrap();
+                forged += 1;
+            }
+            // Raw state under another program's name: refused (the emulator would count
+            // another session's message as `session` if it got in).
+            if *who != "master" {
+                let mut other = t.clone();
+                other.session = "someone-else".into();
+                z.put(format!("teleop/{session}/master/state"), encode(&other))
+                    .wait()
+                    .unwrap();
+            }
+        }
+        // Control: the master's certificate may put the master's raw state, so a wrong-version
+        // payload from it does reach the emulator and is counted there, showing the intruders
+        // were connected and their puts went out.
+        let mut wrong = encode(&StateMsg {
+            session: session.clone(),
+            seq: 0,
+            t_send_s: 0.0,
+            send_unix_ns: 0,
+            x_m: [0.0; 2],
+            xd_m_s: [0.0; 2],
+        });
+        wrong[0] = 99;
+        intruders[0]
+            .1
+            .put(format!("teleop/{session}/master/state"), wrong)
+            .wait()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(forged > 1000, "only {forged} forgeries sent");
+    drop(intruders);
+    let let_in = strangers.join().unwrap();
+    assert!(
+        let_in.is_empty(),
+        "the secure emulator opened a session with a client with {let_in:?}"
+    );
+
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Every violation, not just the first: a failure here says all that got through.
+    let mut failures = Vec::new();
+    let c = json(&dir.join("channel.json"));
+    if c["rejected"]["version"].as_u64().unwrap_or(0) == 0 {
+        failures.push(format!(
+            "control: the master-certificate intruder's put on its own topic never reached the emulator: {}",
+            c["rejected"]
+        ));
+    }
+    if c["rejected"]["session"].as_u64().unwrap_or(0) != 0 {
+        failures.push(format!(
+            "puts of the master's state under another identity got into the emulator: {}",
+            c["rejected"]
+        ));
+    }
+    for (arm, from) in [("master", "slave_to_master"), ("slave", "master_to_slave")] {
+        let r = json(&dir.join(format!("{arm}.json")));
+        let accepted = num(&r, "inbox.accepted");
+        let published = num(&c, &format!("{from}.published"));
+        if sum(&r["inbox"]["rejected"]) != 0
+            || num(&r, "inbox.stale") != 0.0
+            || accepted > published
+        {
+            failures.push(format!(
+                "forgeries reached the {arm}'s delayed input: {} (the emulator published {published})",
+                r["inbox"]
+            ));
+        }
+    }
+    let s = json(&dir.join("summary.json"));
+    let dev = num(&s, "offline_comparison.max_deviation_m");
+    if s["completed"] != true || dev > 0.0005 {
+        failures.push(format!(
+            "the secure run (completed {}) is {dev} m from the offline run",
+            s["completed"]
+        ));
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn certs_refuses_to_overwrite_and_run_refuses_a_folder_without_certificates() {
+    let dir = scratch("secure-certs-twice");
+    certs(&dir);
+    let before = std::fs::read(dir.join("slave.key")).unwrap();
+    let again = teleop(&["certs", dir.to_str().unwrap()]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    assert_eq!(std::fs::read(dir.join("slave.key")).unwrap(), before);
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(dir.join("slave.key"))
+        .unwrap()
+        .permissions()
+        .mode();
+    assert_eq!(
+        mode & 0o077,
+        0,
+        "a private key is readable by others: {mode:o}"
+    );
+
+    std::fs::remove_file(dir.join("observer.key")).unwrap();
+    let out_dir = scratch("secure-no-run");
+    let out = teleop(&[
+        "run",
+        "--tls",
+        dir.to_str().unwrap(),
+        "--out",
+        out_dir.join("r").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("observer.key"));
+    assert!(!out_dir.join("r").exists(), "a refused run left a folder");
+
+    let out = teleop(&[
+        "certs",
+        "--host",
+        "not a name!",
+        scratch("secure-bad-host").join("c").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
