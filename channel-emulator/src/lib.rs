@@ -446,7 +446,8 @@ fn schedule(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finish
             std::collections::hash_map::Entry::Vacant(v) => session
                 .declare_publisher(item.out_key.to_string())
                 .express(true)
-                .congestion_control(CongestionControl::Block)
+                // Never block the scheduler on a congested link (see net::session).
+                .congestion_control(CongestionControl::Drop)
                 .priority(Priority::RealTime)
                 .wait()
                 .map_err(|e| tracing::warn!("channel-emulator: declaring {}: {e}", item.out_key))

@@ -126,7 +126,10 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     let publisher = session
         .declare_publisher(keys.state(side))
         .express(true)
-        .congestion_control(CongestionControl::Block)
+        // Drop, not block, when the link is congested: a state that cannot leave now is stale
+        // in a millisecond, and a blocked put would freeze the control loop (a 2 s network
+        // partition froze the slave's loop for 2 s before this; see net::session).
+        .congestion_control(CongestionControl::Drop)
         .priority(Priority::RealTime)
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.state(side)))?;

@@ -1,14 +1,19 @@
 //! `docker compose`: build the image FROM scratch, run the paper scenario as three containers
-//! on a private network under a unique project name, and judge the files they wrote by the
-//! same criteria as the local distributed run. Containers, networks and the image are removed
-//! by project name afterwards, also on failure.
+//! on a private network under a unique project name, and judge the files they wrote: by the
+//! same criteria as the local distributed run (plain and secure), and through a 2 s network
+//! partition of the slave's container. Containers, networks and the image are removed by
+//! project name afterwards, also on failure.
 //!
 //! Runs whenever a Docker engine answers; with `CI=true` it must run and fails loudly if none
 //! answers.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use tests::{assert_paper_run_criteria, json, scratch, teleop_bin, workspace};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tests::{
+    assert_paper_run_criteria, assert_success, csv_numbers, json, num, realtime_guard, scratch,
+    teleop, teleop_bin, workspace,
+};
 
 fn docker_answers() -> bool {
     Command::new("docker")
@@ -31,21 +36,68 @@ struct Project {
     name: String,
     image: String,
     runs: PathBuf,
+    /// Extra compose files after docker-compose.yml, and the environment they need.
+    files: Vec<&'static str>,
+    env: Vec<(&'static str, PathBuf)>,
 }
 
 impl Project {
-    fn compose(&self, args: &[&str]) -> Output {
+    /// A uniquely named project with its own freshly built image, or `None` (test skipped)
+    /// when no Docker engine answers outside CI.
+    fn new(tag: &str) -> Option<Project> {
+        if !docker_answers() {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true but no Docker engine answers `docker info`: the compose tests must run in CI"
+            );
+            eprintln!("skipping the compose test: no Docker engine answers");
+            return None;
+        }
+        let stamp = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0);
+        let name = format!("teleoptest{tag}{}x{stamp}", std::process::id());
+        let project = Project {
+            image: format!("{name}:local"),
+            runs: scratch(&format!("compose-{tag}")),
+            name,
+            files: Vec::new(),
+            env: Vec::new(),
+        };
+        let build = Command::new(workspace().join("docker").join("build.sh"))
+            .current_dir(workspace())
+            .arg(&project.image)
+            .arg(teleop_bin())
+            .output()
+            .expect("running docker/build.sh");
+        assert!(build.status.success(), "docker/build.sh: {}", show(&build));
+        Some(project)
+    }
+
+    fn command(&self, args: &[&str]) -> Command {
         let prog = compose_program();
-        Command::new(&prog[0])
-            .args(&prog[1..])
+        let mut cmd = Command::new(&prog[0]);
+        cmd.args(&prog[1..])
             .current_dir(workspace())
             .env("TELEOP_IMAGE", &self.image)
             .env("RUNS_DIR", &self.runs)
             .env("SCENARIO", "paper")
-            .args(["-p", &self.name, "-f", "docker-compose.yml"])
-            .args(args)
-            .output()
-            .expect("running compose")
+            .envs(self.env.iter().map(|(k, v)| (k, v)))
+            .args(["-p", &self.name, "-f", "docker-compose.yml"]);
+        for f in &self.files {
+            cmd.args(["-f", f]);
+        }
+        cmd.args(args);
+        cmd
+    }
+
+    fn compose(&self, args: &[&str]) -> Output {
+        self.command(args).output().expect("running compose")
+    }
+
+    fn dir(&self) -> PathBuf {
+        self.runs.join("paper")
     }
 }
 
@@ -70,40 +122,14 @@ fn show(out: &Output) -> String {
     )
 }
 
-#[test]
-fn paper_scenario_in_compose_matches_the_offline_run() {
-    if !docker_answers() {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but no Docker engine answers `docker info`: the compose test must run in CI"
-        );
-        eprintln!("skipping the compose test: no Docker engine answers");
-        return;
-    }
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis())
-        .unwrap_or(0);
-    let name = format!("teleoptest{}x{stamp}", std::process::id());
-    let project = Project {
-        image: format!("{name}:local"),
-        runs: scratch("compose"),
-        name,
-    };
-    let build = Command::new(workspace().join("docker").join("build.sh"))
-        .current_dir(workspace())
-        .arg(&project.image)
-        .arg(teleop_bin())
+fn docker(args: &[&str]) -> Output {
+    Command::new("docker")
+        .args(args)
         .output()
-        .expect("running docker/build.sh");
-    assert!(build.status.success(), "docker/build.sh: {}", show(&build));
+        .expect("running docker")
+}
 
-    let out = project.compose(&["run", "--rm", "report"]);
-    assert!(out.status.success(), "compose run: {}", show(&out));
-
-    let dir: &Path = &project.runs.join("paper");
-    let s = json(&dir.join("summary.json"));
-    assert_paper_run_criteria(&s);
+fn assert_wrote_everything(dir: &Path) {
     for f in [
         "trajectory.csv",
         "channel.csv",
@@ -113,4 +139,188 @@ fn paper_scenario_in_compose_matches_the_offline_run() {
     ] {
         assert!(dir.join(f).exists(), "compose run did not write {f}");
     }
+}
+
+#[test]
+fn paper_scenario_in_compose_matches_the_offline_run() {
+    let _rt = realtime_guard();
+    let Some(project) = Project::new("plain") else {
+        return;
+    };
+    let out = project.compose(&["run", "--rm", "report"]);
+    assert!(out.status.success(), "compose run: {}", show(&out));
+    assert_paper_run_criteria(&json(&project.dir().join("summary.json")));
+    assert_wrote_everything(&project.dir());
+}
+
+/// The README's secure compose command: certificates from `teleop certs`, the override file,
+/// and the same criteria as the plain run.
+#[test]
+fn secure_compose_matches_the_offline_run() {
+    let _rt = realtime_guard();
+    let Some(mut project) = Project::new("secure") else {
+        return;
+    };
+    let certs = scratch("compose-certs");
+    assert_success(&teleop(&["certs", certs.to_str().unwrap()]));
+    project.files.push("docker-compose.secure.yml");
+    project.env.push(("CERTS_DIR", certs));
+    let out = project.compose(&["run", "--rm", "report"]);
+    assert!(out.status.success(), "compose run: {}", show(&out));
+    assert_paper_run_criteria(&json(&project.dir().join("summary.json")));
+    assert_wrote_everything(&project.dir());
+    for service in ["channel-emulator", "master", "slave"] {
+        let log = project.compose(&["logs", "--no-color", service]);
+        let text = String::from_utf8_lossy(&log.stdout);
+        assert!(
+            text.contains(&format!("secure mode as {service}")),
+            "{service} did not run in secure mode:\n{text}"
+        );
+    }
+}
+
+/// t = 0 of the running compose session, read from the slave container's log.
+fn epoch_from_log(container: &str) -> Option<u64> {
+    let out = docker(&["logs", container]);
+    let text =
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    let at = text.rfind("t = 0 at unix ")?;
+    text[at + "t = 0 at unix ".len()..]
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// The slave's container is cut off the network at t = 4 s for 2 s and put back. Both arms
+/// detect the outage and hold, neither control loop stalls, the run completes, and afterwards
+/// the pair converges back to the uninterrupted (offline) trajectory.
+#[test]
+fn a_partitioned_slave_container_recovers() {
+    let _rt = realtime_guard();
+    let Some(project) = Project::new("partition") else {
+        return;
+    };
+    let log = std::fs::File::create(project.runs.join("compose.log")).unwrap();
+    let mut run = project
+        .command(&["run", "--rm", "report"])
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .expect("starting compose");
+    let started = std::time::Instant::now();
+    let (slave, epoch_ns) = loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(90),
+            "the compose run did not start within 90 s"
+        );
+        assert!(
+            run.try_wait().unwrap().is_none(),
+            "compose ended before the run started"
+        );
+        let id = String::from_utf8_lossy(&project.compose(&["ps", "-q", "slave"]).stdout)
+            .trim()
+            .to_string();
+        if !id.is_empty() {
+            if let Some(e) = epoch_from_log(&id) {
+                break (id, e);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let cut_at_ns = epoch_ns + 4_000_000_000;
+    let now_ns = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    std::thread::sleep(Duration::from_nanos(cut_at_ns.saturating_sub(now_ns)));
+    let network = format!("{}_teleop", project.name);
+    let cut = docker(&["network", "disconnect", &network, &slave]);
+    assert!(cut.status.success(), "disconnect: {}", show(&cut));
+    std::thread::sleep(Duration::from_secs(2));
+    let back = docker(&["network", "connect", "--alias", "slave", &network, &slave]);
+    assert!(back.status.success(), "reconnect: {}", show(&back));
+    let status = run.wait().unwrap();
+    let compose_log = std::fs::read_to_string(project.runs.join("compose.log")).unwrap_or_default();
+    assert!(status.success(), "compose run failed:\n{compose_log}");
+
+    let dir = project.dir();
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], true);
+    for arm in ["master", "slave"] {
+        assert!(
+            num(&s, &format!("faults.{arm}_link.outages")) >= 1.0,
+            "{arm}: no outage seen"
+        );
+        // 2 s of partition, plus what the transport takes to resend after it (about 1 s).
+        let longest = num(&s, &format!("faults.{arm}_link.longest_outage_s"));
+        assert!(
+            (1.5..6.0).contains(&longest),
+            "{arm}: longest outage {longest} s"
+        );
+        // The loops kept their rate: no tick waited on the dead link.
+        let late = num(&s, &format!("timing.{arm}.lateness_max_us"));
+        assert!(late < 200_000.0, "{arm}: a tick was {late} us late");
+        assert_eq!(num(&s, &format!("timing.{arm}.ticks")), 20_000.0, "{arm}");
+    }
+
+    // Against the uninterrupted offline run (same scenario, the network's delay model).
+    let offline = scratch("compose-partition-offline");
+    assert_success(&teleop(&[
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--out",
+        offline.to_str().unwrap(),
+    ]));
+    let (h, live) = csv_numbers(&dir.join("trajectory.csv"));
+    let (h2, clean) = csv_numbers(&offline.join("trajectory.csv"));
+    assert_eq!(h, h2);
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (t, xs1, xs2) = (col("t_s"), col("xs1"), col("xs2"));
+    let speeds = [col("vm1"), col("vm2"), col("vs1"), col("vs2")];
+    let mut peak_dev = 0.0f64;
+    let mut final_dev = 0.0f64;
+    let (mut v_live, mut v_clean) = (0.0f64, 0.0f64);
+    for (a, b) in live.iter().zip(&clean) {
+        assert!(
+            (a[t] - b[t]).abs() < 1e-9,
+            "rows out of step at t = {}",
+            a[t]
+        );
+        let dev = (a[xs1] - b[xs1]).hypot(a[xs2] - b[xs2]);
+        peak_dev = peak_dev.max(dev);
+        if a[t] >= 19.0 {
+            final_dev = final_dev.max(dev);
+        }
+        for &c in &speeds {
+            v_live = v_live.max(a[c].abs());
+            v_clean = v_clean.max(b[c].abs());
+        }
+    }
+    // Before the cut the run is the offline run; the cut moves the slave off it (measured
+    // 0.43-0.46 m at the peak) and the P+d coupling brings it back (measured 22-27 mm in the
+    // last second): bounded, and shrinking to a small part of the peak.
+    eprintln!(
+        "partition: outages master {} (longest {} s), slave {} (longest {} s); lateness max {} / {} us; deviation peak {peak_dev:.4} m, last second {final_dev:.4} m; max speed {v_live:.3} vs {v_clean:.3}",
+        s["faults"]["master_link"]["outages"],
+        s["faults"]["master_link"]["longest_outage_s"],
+        s["faults"]["slave_link"]["outages"],
+        s["faults"]["slave_link"]["longest_outage_s"],
+        s["timing"]["master"]["lateness_max_us"],
+        s["timing"]["slave"]["lateness_max_us"],
+    );
+    assert!(
+        peak_dev > 0.05,
+        "the partition did not show in the trajectory ({peak_dev} m)"
+    );
+    assert!(
+        final_dev < 0.06 && final_dev < 0.25 * peak_dev,
+        "no recovery: {final_dev} m from the offline run in the last second (peak {peak_dev} m)"
+    );
+    assert!(
+        v_live < 1.5 * v_clean,
+        "velocities ran away: max {v_live} m/s against {v_clean} m/s uninterrupted"
+    );
 }
