@@ -446,8 +446,9 @@ fn schedule(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finish
             std::collections::hash_map::Entry::Vacant(v) => session
                 .declare_publisher(item.out_key.to_string())
                 .express(true)
-                // Never block the scheduler on a congested link (see net::session).
-                .congestion_control(CongestionControl::Drop)
+                // Block: a cut link delays what was due for it (and the samples behind it,
+                // which come from the same cut-off arm); nothing is lost to a VM stall.
+                .congestion_control(CongestionControl::Block)
                 .priority(Priority::RealTime)
                 .wait()
                 .map_err(|e| tracing::warn!("channel-emulator: declaring {}: {e}", item.out_key))

@@ -24,6 +24,10 @@ use std::time::Duration;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
+/// States the sender thread may hold, 0.25 s at 1 kHz: longer than any VM stall seen, short
+/// enough that what is queued behind a cut link is not much older than the cut.
+const SEND_QUEUE: usize = 256;
+
 /// A tick later than this after its deadline counts as late, ns (a tenth of a 1 kHz period).
 pub const LATE_THRESHOLD_NS: u64 = 100_000;
 
@@ -90,8 +94,12 @@ pub struct ArmReport {
     pub timing: Timing,
     /// The delayed input.
     pub inbox: InboxReport,
-    /// Samples published.
+    /// Samples handed to the sender.
     pub published: u64,
+    /// Samples dropped because the sender's queue was full (the link was cut or congested
+    /// for longer than the queue holds).
+    #[serde(default)]
+    pub send_overflow: u64,
     /// CPU time of the process, s (user + system).
     pub cpu_time_s: f64,
     /// Outages of the input.
@@ -123,16 +131,30 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         &[DEFAULT_ENDPOINT],
         &[],
     )?)?;
+    // The loop hands each state to a sender thread and never waits on the network: a put
+    // that blocks on a cut link would freeze the control loop (with the put inline, a 2 s
+    // partition froze the slave's loop for 2 s). The sender blocks instead (`Block`: no sample
+    // is lost to a VM stall of the Zenoh threads); when its queue is full the loop drops the
+    // sample and counts it.
     let publisher = session
         .declare_publisher(keys.state(side))
         .express(true)
-        // Drop, not block, when the link is congested: a state that cannot leave now is stale
-        // in a millisecond, and a blocked put would freeze the control loop (a 2 s network
-        // partition froze the slave's loop for 2 s before this; see net::session).
-        .congestion_control(CongestionControl::Drop)
+        .congestion_control(CongestionControl::Block)
         .priority(Priority::RealTime)
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.state(side)))?;
+    let (outbox, outgoing) = std::sync::mpsc::sync_channel::<Vec<u8>>(SEND_QUEUE);
+    let state_key = keys.state(side);
+    std::thread::Builder::new()
+        .name(format!("{side}-send"))
+        .spawn(move || {
+            for payload in outgoing {
+                if let Err(e) = publisher.put(payload).wait() {
+                    tracing::warn!("publishing on {state_key}: {e}");
+                }
+            }
+        })
+        .context("starting the sender thread")?;
     let remote = side.other();
     let inbox = Arc::new(Mutex::new(Inbox::new(
         &args.session,
@@ -181,6 +203,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     let mut lateness_us = Vec::with_capacity(sc.steps as usize);
     let mut late_ticks = 0u64;
     let mut published = 0u64;
+    let mut send_overflow = 0u64;
     let mut saturated_ticks = 0u64;
     let mut reason = None;
     let mut monitor = common::sim::link_monitor(&sc, remote);
@@ -214,11 +237,13 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
             x_m: [x[0], x[1]],
             xd_m_s: [xd[0], xd[1]],
         };
-        publisher
-            .put(encode(&msg))
-            .wait()
-            .map_err(|e| anyhow::anyhow!("publishing on {}: {e}", keys.state(side)))?;
-        published += 1;
+        match outbox.try_send(encode(&msg)) {
+            Ok(()) => published += 1,
+            Err(std::sync::mpsc::TrySendError::Full(_)) => send_overflow += 1,
+            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+                bail!("{side}: the sender thread ended")
+            }
+        }
         let ((x_remote, remote_seq), fresh) = {
             let mut inbox = inbox.lock().expect("inbox lock");
             (inbox.held(), inbox.take_fresh())
@@ -294,6 +319,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         },
         inbox: inbox.lock().expect("inbox lock").report(),
         published,
+        send_overflow,
         cpu_time_s: crate::stats::cpu_time_s(),
         link: monitor.stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
         saturated_ticks,

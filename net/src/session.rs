@@ -75,22 +75,6 @@ impl ZenohArgs {
             Ok(())
         };
         set(&mut config, "mode", format!("{mode:?}"))?;
-        // The real-time loops publish with `CongestionControl::Drop`, never `Block`: a put that
-        // blocks on a cut link freezes the control loop (a 2 s partition froze the slave's loop
-        // for 2 s). The queue of the real-time priority is made as deep as Zenoh allows (16
-        // batches, default 2), so that a stalled sender thread on this VM does not drop
-        // samples, and a put on a full queue waits at most half a control period (default
-        // 1 ms, a whole one).
-        set(
-            &mut config,
-            "transport/link/tx/queue/size/real_time",
-            "16".into(),
-        )?;
-        set(
-            &mut config,
-            "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
-            "500".into(),
-        )?;
         if self.zenoh_config.is_none() || self.multicast_scouting {
             set(
                 &mut config,

@@ -267,6 +267,8 @@ pub struct TimingSummary {
     pub lateness_max_us: f64,
     /// CPU time of the arm's process, s.
     pub cpu_time_s: f64,
+    /// States the arm could not hand to its sender (queue full: the link was cut).
+    pub send_overflow: u64,
 }
 
 impl TimingSummary {
@@ -279,6 +281,7 @@ impl TimingSummary {
             lateness_p50_us: t.lateness_us.p50,
             lateness_p99_us: t.lateness_us.p99,
             lateness_max_us: t.lateness_us.max,
+            send_overflow: r.send_overflow,
         }
     }
 }
@@ -520,8 +523,17 @@ fn print_run_summary(s: &RunSummary) {
     output::print_faults(&s.faults);
     for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
         println!(
-            "  {name:<6} loop: {} ticks, {} late (> 100 us); lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us",
-            t.ticks, t.late_ticks, t.lateness_p50_us, t.lateness_p99_us, t.lateness_max_us
+            "  {name:<6} loop: {} ticks, {} late (> 100 us); lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us{}",
+            t.ticks,
+            t.late_ticks,
+            t.lateness_p50_us,
+            t.lateness_p99_us,
+            t.lateness_max_us,
+            if t.send_overflow > 0 {
+                format!("; {} states dropped at a full sender queue", t.send_overflow)
+            } else {
+                String::new()
+            }
         );
     }
     for (name, d) in [

@@ -303,13 +303,15 @@ fn a_partitioned_slave_container_recovers() {
     // 0.43-0.46 m at the peak) and the P+d coupling brings it back (measured 22-27 mm in the
     // last second): bounded, and shrinking to a small part of the peak.
     eprintln!(
-        "partition: outages master {} (longest {} s), slave {} (longest {} s); lateness max {} / {} us; deviation peak {peak_dev:.4} m, last second {final_dev:.4} m; max speed {v_live:.3} vs {v_clean:.3}",
+        "partition: outages master {} (longest {} s), slave {} (longest {} s); lateness max {} / {} us; send overflow {} / {}; deviation peak {peak_dev:.4} m, last second {final_dev:.4} m; max speed {v_live:.3} vs {v_clean:.3}",
         s["faults"]["master_link"]["outages"],
         s["faults"]["master_link"]["longest_outage_s"],
         s["faults"]["slave_link"]["outages"],
         s["faults"]["slave_link"]["longest_outage_s"],
         s["timing"]["master"]["lateness_max_us"],
         s["timing"]["slave"]["lateness_max_us"],
+        s["timing"]["master"]["send_overflow"],
+        s["timing"]["slave"]["send_overflow"],
     );
     assert!(
         peak_dev > 0.05,
