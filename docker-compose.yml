@@ -6,7 +6,9 @@
 #
 # Results land in ./runs/<scenario>/ (summary.json, trajectory.csv, plots/). The arms wait for
 # the channel emulator's healthcheck, then for its start announcement (the programs' own
-# coordinated start); nothing sleeps. Clean up with `docker-compose down`.
+# coordinated start); nothing sleeps. Clean up with `docker-compose down`. Secure mode (TLS 1.3
+# over QUIC, mutual authentication, access control): add `-f docker-compose.secure.yml` after
+# `teleop certs certs` (see that file).
 version: "2.4"
 
 x-teleop: &teleop

@@ -11,7 +11,9 @@ fn help_lists_the_public_subcommands_and_hides_the_roles() {
         .unwrap();
     assert!(out.status.success());
     let help = String::from_utf8_lossy(&out.stdout);
-    for cmd in ["sim", "run", "report", "paper"] {
+    for cmd in [
+        "sim", "run", "report", "paper", "sweep", "bench", "collect", "certs",
+    ] {
         assert!(
             help.contains(&format!("  {cmd} ")),
             "--help lacks {cmd}:\n{help}"
