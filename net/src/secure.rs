@@ -14,10 +14,14 @@
 //! | `channel-emulator` | `start`, `*/state/delayed`       | the arms' raw states                       |
 //! | `observer`         | nothing                          | raw and delayed states (the live view)     |
 //!
-//! The emulator enforces the table on what enters it; each arm enforces its own row again on
-//! what enters the arm (only `channel-emulator` may put its delayed input), so a peer that
-//! reaches an arm some other way gets nothing in either. In secure mode the arms open no
-//! listener of their own and do not follow gossip: the emulator is their only link.
+//! The emulator is the gate: it enforces the table on what enters it, and that is what stops a
+//! client holding a valid certificate of another program (tested). Zenoh checks the identity
+//! of the last hop, not of the origin, so an arm's own rules (only `channel-emulator` may put
+//! its delayed input) only refuse a peer that reaches the arm directly; with the emulator's
+//! rules switched off, forgeries routed through it do reach the arms (tried). In secure mode
+//! the arms open no listener of their own and do not follow gossip: the emulator is their only
+//! link. End-to-end authenticity (signed samples) would be the next step if the relay itself
+//! were not trusted.
 
 use crate::exit::BadInput;
 use anyhow::Result;
