@@ -93,6 +93,9 @@ pub struct ChannelReport {
     pub slave_to_master: DirectionReport,
     /// Payloads refused on the raw state topics, by reason.
     pub rejected: BTreeMap<String, u64>,
+    /// The emulator ran in secure mode (`--tls`: mutual TLS and access control).
+    #[serde(default)]
+    pub secure: bool,
     /// CPU time used by the emulator process, s (user + system).
     pub cpu_time_s: f64,
 }
@@ -392,7 +395,13 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .unwrap_or(Some("the watcher thread panicked".into()));
 
     let st = shared.state.lock().expect("state lock");
-    let report = report(&st, &args.session, epoch, reason.clone());
+    let report = report(
+        &st,
+        &args.session,
+        epoch,
+        reason.clone(),
+        args.zenoh.tls.is_some(),
+    );
     write_records(&args.out.join("channel.csv"), &st.records)?;
     net::arm_node::write_report(&args.out.join("channel.json"), &report)?;
     tracing::info!(
@@ -477,7 +486,13 @@ fn schedule(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finish
     }
 }
 
-fn report(st: &State, session: &str, epoch: u64, reason: Option<String>) -> ChannelReport {
+fn report(
+    st: &State,
+    session: &str,
+    epoch: u64,
+    reason: Option<String>,
+    secure: bool,
+) -> ChannelReport {
     let dir = |from: Side| {
         let name = direction_name(from);
         let rows: Vec<&ChannelRecord> = st.records.iter().filter(|r| r.direction == name).collect();
@@ -496,6 +511,7 @@ fn report(st: &State, session: &str, epoch: u64, reason: Option<String>) -> Chan
     };
     ChannelReport {
         session: session.to_string(),
+        secure,
         completed: reason.is_none(),
         reason,
         epoch_unix_ns: epoch,

@@ -342,6 +342,8 @@ pub struct RunSummary {
     pub wall_time_s: Option<f64>,
     /// Session name used.
     pub session: String,
+    /// The channel emulator ran in secure mode (mutual TLS over QUIC, access control).
+    pub secure: bool,
     /// Where it came from.
     pub provenance: Provenance,
 }
@@ -473,6 +475,7 @@ pub fn summarize(
         },
         wall_time_s,
         session: session.to_string(),
+        secure: c_rep.secure,
         provenance: Provenance::of(loaded),
     };
     Ok((summary, rows))
@@ -513,9 +516,14 @@ pub fn run(args: RunArgs) -> Result<()> {
 
 fn print_run_summary(s: &RunSummary) {
     println!(
-        "{} (slave gravity {}, distributed over Zenoh){}",
+        "{} (slave gravity {}, distributed over Zenoh{}){}",
         s.head.scenario,
         s.head.slave_gravity,
+        if s.secure {
+            ", secure: mutual TLS over QUIC"
+        } else {
+            ""
+        },
         s.wall_time_s
             .map_or(String::new(), |w| format!(": {w:.1} s wall time"))
     );

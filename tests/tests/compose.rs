@@ -149,7 +149,9 @@ fn paper_scenario_in_compose_matches_the_offline_run() {
     };
     let out = project.compose(&["run", "--rm", "report"]);
     assert!(out.status.success(), "compose run: {}", show(&out));
-    assert_paper_run_criteria(&json(&project.dir().join("summary.json")));
+    let s = json(&project.dir().join("summary.json"));
+    assert_paper_run_criteria(&s);
+    assert_eq!(s["secure"], false);
     assert_wrote_everything(&project.dir());
 }
 
@@ -167,7 +169,9 @@ fn secure_compose_matches_the_offline_run() {
     project.env.push(("CERTS_DIR", certs));
     let out = project.compose(&["run", "--rm", "report"]);
     assert!(out.status.success(), "compose run: {}", show(&out));
-    assert_paper_run_criteria(&json(&project.dir().join("summary.json")));
+    let s = json(&project.dir().join("summary.json"));
+    assert_paper_run_criteria(&s);
+    assert_eq!(s["secure"], true);
     assert_wrote_everything(&project.dir());
     for service in ["channel-emulator", "master", "slave"] {
         let log = project.compose(&["logs", "--no-color", service]);

@@ -233,6 +233,9 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
         }
     }
     let s = json(&dir.join("summary.json"));
+    if s["secure"] != true {
+        failures.push(format!("summary.json says secure = {}", s["secure"]));
+    }
     let dev = num(&s, "offline_comparison.max_deviation_m");
     if s["completed"] != true || dev > 0.0005 {
         failures.push(format!(
