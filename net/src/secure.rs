@@ -68,6 +68,15 @@ impl Identity {
         }
     }
 
+    /// The arm this identity is, if it is one.
+    pub fn side(self) -> Option<common::Side> {
+        match self {
+            Identity::Master => Some(common::Side::Master),
+            Identity::Slave => Some(common::Side::Slave),
+            Identity::ChannelEmulator | Identity::Observer => None,
+        }
+    }
+
     /// The files of this identity in a certificate folder.
     pub fn files(self, dir: &Path) -> CertFiles {
         CertFiles {
@@ -224,11 +233,7 @@ pub fn acl(who: Identity) -> Value {
             (rules, subjects, policies)
         }
         Identity::Master | Identity::Slave => {
-            let side = if who == Identity::Master {
-                common::Side::Master
-            } else {
-                common::Side::Slave
-            };
+            let side = who.side().expect("an arm");
             let (me, other) = (side.name(), side.other().name());
             let inputs = keys(&["start", &format!("{other}/state/delayed")]);
             let rules = vec![

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tests::{
-    assert_paper_run_criteria, assert_success, csv_numbers, json, num, realtime_guard, scratch,
-    teleop, teleop_bin, workspace,
+    assert_each_arm_saw_an_outage, assert_paper_run_criteria, assert_success, csv_numbers, json,
+    num, realtime_guard, scratch, teleop, teleop_bin, workspace,
 };
 
 fn docker_answers() -> bool {
@@ -251,17 +251,9 @@ fn a_partitioned_slave_container_recovers() {
     let dir = project.dir();
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["completed"], true);
+    // 2 s of partition, plus what the transport takes to resend after it (about 1 s).
+    assert_each_arm_saw_an_outage(&s, 1.5..6.0);
     for arm in ["master", "slave"] {
-        assert!(
-            num(&s, &format!("faults.{arm}_link.outages")) >= 1.0,
-            "{arm}: no outage seen"
-        );
-        // 2 s of partition, plus what the transport takes to resend after it (about 1 s).
-        let longest = num(&s, &format!("faults.{arm}_link.longest_outage_s"));
-        assert!(
-            (1.5..6.0).contains(&longest),
-            "{arm}: longest outage {longest} s"
-        );
         // The loops kept their rate: no tick waited on the dead link.
         let late = num(&s, &format!("timing.{arm}.lateness_max_us"));
         assert!(late < 200_000.0, "{arm}: a tick was {late} us late");

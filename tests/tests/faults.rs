@@ -4,7 +4,8 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tests::{
-    assert_success, csv_numbers, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace,
+    assert_each_arm_saw_an_outage, assert_success, csv_numbers, free_port, json, num,
+    realtime_guard, scratch, teleop, teleop_bin, workspace,
 };
 
 /// A 2 s outage in each direction, with the damping-only hold: both arms see it, nothing
@@ -147,11 +148,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
     use zenoh::Wait;
     let _rt = realtime_guard();
     let dir = scratch("faults-garbage");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_port(false);
     let session = format!("garbage{}", std::process::id());
     let child = Command::new(teleop_bin())
         .current_dir(workspace())
@@ -276,11 +273,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
 fn a_restarted_channel_emulator_rejoins_the_running_session() {
     let _rt = realtime_guard();
     let dir = scratch("faults-emulator-restart");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_port(false);
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let session = format!("restart{}", std::process::id());
     let scenario = dir.join("scenario.toml");
@@ -345,17 +338,7 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
     assert_success(&teleop(&["collect", "--no-plots", dir.to_str().unwrap()]));
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["completed"], true);
-    for arm in ["master", "slave"] {
-        assert!(
-            num(&s, &format!("faults.{arm}_link.outages")) >= 1.0,
-            "{arm} saw no outage"
-        );
-        let longest = num(&s, &format!("faults.{arm}_link.longest_outage_s"));
-        assert!(
-            (1.5..4.0).contains(&longest),
-            "{arm}: longest outage {longest} s"
-        );
-    }
+    assert_each_arm_saw_an_outage(&s, 1.5..4.0);
     // Back on track, within stated distances of the uninterrupted offline run: a 2.5-3.5 s
     // outage while the operator moves the master leaves the pair elsewhere (about 65 mm in the
     // runs so far, the paper's slave drifting slowly), but tracking each other again (the final

@@ -11,7 +11,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tests::{assert_success, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace};
+use tests::{
+    assert_success, free_port, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace,
+};
 use zenoh::Wait;
 
 /// A Zenoh configuration for `endpoint` with the given TLS files and nothing else.
@@ -57,11 +59,7 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
     let theirs = scratch("secure-foreign-certs");
     certs(&ours);
     certs(&theirs);
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_port(true);
     let endpoint = format!("quic/127.0.0.1:{port}");
     let session = format!("secure{}", std::process::id());
     let child = Command::new(teleop_bin())
