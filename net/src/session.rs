@@ -48,6 +48,37 @@ pub enum Mode {
 /// The default endpoint the channel emulator listens on and the arms connect to.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// A loopback port that is free now for TCP, or for UDP (`udp`, a QUIC listener), chosen
+/// below Linux's ephemeral range (32768-60999 by default).
+///
+/// A port that the kernel hands out for `bind(0)` is free only until the next `bind(0)` or
+/// outgoing connection takes it: the peers' own random listeners and connections did, about
+/// once in a dozen runs of a test, before the emulator bound the port picked for it. Ports
+/// below the range are never handed out that way.
+pub fn free_loopback_port(udp: bool) -> Result<u16> {
+    const LOW: u32 = 20_000;
+    const HIGH: u32 = 32_768;
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0)
+        ^ std::process::id().wrapping_mul(2_654_435_761);
+    let mut x = seed;
+    for _ in 0..200 {
+        x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        let port = (LOW + (x >> 8) % (HIGH - LOW)) as u16;
+        let free = if udp {
+            std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
+        } else {
+            std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()
+        };
+        if free {
+            return Ok(port);
+        }
+    }
+    anyhow::bail!("no free loopback port in {LOW}..{HIGH}")
+}
+
 impl ZenohArgs {
     /// Build the Zenoh configuration of program `who`. `default_connect` / `default_listen`
     /// apply when the user gave neither `--connect` nor `--listen` nor a config file (in

@@ -303,9 +303,7 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     std::fs::create_dir_all(&dir)?;
     std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)?;
     let session = run_cmd::fresh_session();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
+    let port = net::session::free_loopback_port(false)?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut emu = Command::new(std::env::current_exe()?)
         .args([

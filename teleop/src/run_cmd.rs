@@ -60,16 +60,6 @@ struct Running {
     log: PathBuf,
 }
 
-/// A loopback port free for the emulator's transport: TCP plain, UDP (QUIC) in secure mode.
-fn free_port(secure: bool) -> Result<u16> {
-    let addr = if secure {
-        std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr())
-    } else {
-        std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr())
-    };
-    Ok(addr.context("finding a free port")?.port())
-}
-
 fn tail(path: &Path, lines: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let v: Vec<&str> = text.lines().collect();
@@ -146,7 +136,7 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
     let exe = std::env::current_exe().context("locating the teleop executable")?;
     let port = match launch.port {
         Some(p) => p,
-        None => free_port(launch.tls.is_some())?,
+        None => net::session::free_loopback_port(launch.tls.is_some())?,
     };
     let endpoint = match &launch.tls {
         Some(_) => format!("quic/127.0.0.1:{port}"),

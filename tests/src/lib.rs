@@ -152,16 +152,6 @@ pub fn assert_paper_run_criteria(s: &serde_json::Value) {
     }
 }
 
-/// A free loopback port: TCP, or UDP (`udp`) for a QUIC listener.
-pub fn free_port(udp: bool) -> u16 {
-    let addr = if udp {
-        std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr())
-    } else {
-        std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr())
-    };
-    addr.expect("a free loopback port").port()
-}
-
 /// Each arm of a run's `summary.json` saw at least one outage of its input, the longest in
 /// `longest_s`.
 pub fn assert_each_arm_saw_an_outage(s: &serde_json::Value, longest_s: std::ops::Range<f64>) {

@@ -4,8 +4,8 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tests::{
-    assert_each_arm_saw_an_outage, assert_success, csv_numbers, free_port, json, num,
-    realtime_guard, scratch, teleop, teleop_bin, workspace,
+    assert_each_arm_saw_an_outage, assert_success, csv_numbers, json, num, realtime_guard, scratch,
+    teleop, teleop_bin, workspace,
 };
 
 /// A 2 s outage in each direction, with the damping-only hold: both arms see it, nothing
@@ -148,7 +148,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
     use zenoh::Wait;
     let _rt = realtime_guard();
     let dir = scratch("faults-garbage");
-    let port = free_port(false);
+    let port = net::session::free_loopback_port(false).unwrap();
     let session = format!("garbage{}", std::process::id());
     let child = Command::new(teleop_bin())
         .current_dir(workspace())
@@ -273,7 +273,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
 fn a_restarted_channel_emulator_rejoins_the_running_session() {
     let _rt = realtime_guard();
     let dir = scratch("faults-emulator-restart");
-    let port = free_port(false);
+    let port = net::session::free_loopback_port(false).unwrap();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let session = format!("restart{}", std::process::id());
     let scenario = dir.join("scenario.toml");
