@@ -1,4 +1,5 @@
-//! Secure mode: Zenoh over TLS with mutual authentication, and access control by identity.
+//! Secure mode: Zenoh over QUIC (TLS 1.3) with mutual authentication, and access control by
+//! identity.
 //!
 //! Every program presents a certificate signed by the run's CA; its identity is the
 //! certificate's common name (`master`, `slave`, `channel-emulator`, `observer`).

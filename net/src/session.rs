@@ -26,9 +26,9 @@ pub struct ZenohArgs {
     /// Enable multicast scouting (off by default: endpoints are explicit).
     #[arg(long)]
     pub multicast_scouting: bool,
-    /// Secure mode: TLS with mutual authentication and access control by identity, with the
-    /// certificates `teleop certs DIR` made. Endpoints must then be `tls/...` (the defaults
-    /// become `tls/127.0.0.1:7447`).
+    /// Secure mode: TLS 1.3 over QUIC with mutual authentication and access control by
+    /// identity, with the certificates `teleop certs DIR` made. Endpoints must then be
+    /// `quic/...` (the defaults become `quic/127.0.0.1:7447`).
     #[arg(long, value_name = "DIR")]
     pub tls: Option<PathBuf>,
 }
@@ -82,7 +82,7 @@ pub fn free_loopback_port(udp: bool) -> Result<u16> {
 impl ZenohArgs {
     /// Build the Zenoh configuration of program `who`. `default_connect` / `default_listen`
     /// apply when the user gave neither `--connect` nor `--listen` nor a config file (in
-    /// secure mode with `tls/` in place of `tcp/`).
+    /// secure mode with `quic/` in place of `tcp/`).
     pub fn config(
         &self,
         who: Identity,
