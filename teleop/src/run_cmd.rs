@@ -45,8 +45,8 @@ pub struct RunArgs {
     /// Loopback port of the channel emulator (default: a free one).
     #[arg(long)]
     pub port: Option<u16>,
-    /// Secure mode: TLS 1.3 over QUIC with mutual authentication and access control, with the certificates
-    /// `teleop certs DIR` made (each program presents its own).
+    /// Secure mode: TLS 1.3 over QUIC with mutual authentication and access control, with the
+    /// certificates `teleop certs DIR` made (each program presents its own).
     #[arg(long, value_name = "DIR")]
     pub tls: Option<PathBuf>,
 }
