@@ -13,7 +13,7 @@ services:
   channel-emulator:
     command: ["channel-emulator", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--listen", "quic/0.0.0.0:7447", "--tls", "/certs",
-              "--out", "/out"]
+              "--out", "/out", "--clock", "${CLOCK:-real}"]
     volumes:
       - ${CERTS_DIR:-./certs}:/certs:ro
     healthcheck:
@@ -23,13 +23,13 @@ services:
   slave:
     command: ["slave", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--connect", "quic/channel-emulator:7447", "--tls", "/certs",
-              "--out", "/out"]
+              "--out", "/out", "--clock", "${CLOCK:-real}"]
     volumes:
       - ${CERTS_DIR:-./certs}:/certs:ro
 
   master:
     command: ["master", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--connect", "quic/channel-emulator:7447", "--tls", "/certs",
-              "--out", "/out"]
+              "--out", "/out", "--clock", "${CLOCK:-real}"]
     volumes:
       - ${CERTS_DIR:-./certs}:/certs:ro

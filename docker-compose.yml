@@ -3,6 +3,7 @@
 #   docker/build.sh                                  # once: build the teleop image
 #   docker-compose run --rm report                   # run, collect, exit with the run's status
 #   SCENARIO=mars docker-compose run --rm report     # another file of scenarios/
+#   CLOCK=lockstep docker-compose run --rm report    # virtual time: the offline run, bit for bit
 #
 # Results land in ./runs/<scenario>/ (summary.json, trajectory.csv, plots/). The arms wait for
 # the channel emulator's healthcheck, then for its start announcement (the programs' own
@@ -22,7 +23,7 @@ services:
   channel-emulator:
     <<: *teleop
     command: ["channel-emulator", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
-              "--session", "compose", "--listen", "tcp/0.0.0.0:7447", "--out", "/out"]
+              "--session", "compose", "--listen", "tcp/0.0.0.0:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
     healthcheck:
       test: ["CMD", "/usr/local/bin/teleop", "healthcheck", "--tcp", "127.0.0.1:7447"]
       interval: 1s
@@ -32,7 +33,7 @@ services:
   slave:
     <<: *teleop
     command: ["slave", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
-              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out"]
+              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
     depends_on:
       channel-emulator:
         condition: service_healthy
@@ -40,7 +41,7 @@ services:
   master:
     <<: *teleop
     command: ["master", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
-              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out"]
+              "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
     depends_on:
       channel-emulator:
         condition: service_healthy

@@ -47,6 +47,21 @@ impl DelayProfile {
         }
     }
 
+    /// A bound `T_lower <= T(t)` for all `t`, s: the lookahead of the lockstep mode.
+    pub fn lower_bound_s(&self) -> f64 {
+        match self {
+            DelayProfile::Constant { delay_s } => *delay_s,
+            DelayProfile::Sinusoid {
+                offset_s,
+                amplitude_s,
+                ..
+            } => (offset_s - amplitude_s.abs()).max(0.0),
+            DelayProfile::Trace { points } => {
+                points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
     /// The bound `T_bar >= T(t)` for all `t`, s.
     pub fn upper_bound_s(&self) -> f64 {
         match self {

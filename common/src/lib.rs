@@ -10,6 +10,7 @@
 //! check ([`side::SideState::is_finite`]), never silently written.
 
 pub mod arm;
+pub mod channel;
 pub mod controller;
 pub mod delay;
 pub mod link;
@@ -20,6 +21,7 @@ pub mod rk4;
 pub mod scenario;
 pub mod side;
 pub mod sim;
+pub mod tick;
 pub mod trig;
 
 /// A task-space or joint-space 2-vector (m, m/s, rad, rad/s, N or N m depending on the name).

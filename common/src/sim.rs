@@ -4,24 +4,23 @@
 //!   RK4 stage time from the step-grid history by linear interpolation; both sides are
 //!   integrated as one coupled system, so a delay shorter than a step is exact too.
 //! - `sampled` (what a network does): each side emits a sample of its position every step; the
-//!   receiver holds the latest sample (highest sequence number) whose delivery time
-//!   `t_send + T(t_send)` has passed. Each side is then stepped on its own, with the held sample,
-//!   by exactly the function a real-time process calls ([`ArmSide::step`]).
+//!   channel model ([`crate::channel`], the one the channel emulator runs) decides its fate and
+//!   due time, and the receiver holds the latest released sample (highest sequence number).
+//!   Each side is stepped tick by tick by [`crate::tick::ArmLoop`], the very type a real-time
+//!   process runs.
 //!
 //! Before t = 0 a delayed signal equals the sender's initial position.
 
-use crate::delay::{DelayLine, DelayProfile};
-use crate::link::{LinkMonitor, LinkState, OnOutage};
+use crate::channel::{ChannelModel, ChannelRecord, Fate};
 use crate::metrics::{error_stats, Estimates, Faults, RunMetrics, StabilityCondition};
 use crate::rk4;
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
+use crate::tick::{ArmLoop, Receiver, SideRow};
 use crate::{Side, Vec2};
 use nalgebra::SVector;
 
-/// Tolerance on delivery times, s: a sample due at a tick is delivered at that tick even if
-/// floating point puts its due time a hair after it.
-pub const DELIVERY_EPS_S: f64 = 1e-9;
+pub use crate::tick::DELIVERY_EPS_S;
 
 /// Which delay semantics the simulator uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -95,6 +94,8 @@ pub struct NonFinite {
 pub struct SimOutput {
     /// Logged rows, t = 0 and the final instant always included.
     pub rows: Vec<TrajectoryRow>,
+    /// The fate of every sample, in the order sent (sampled model; empty for continuous).
+    pub channel: Vec<ChannelRecord>,
     /// Figures of the run.
     pub metrics: RunMetrics,
     /// Outages and saturation.
@@ -120,18 +121,30 @@ pub fn metrics_from_rows(scenario: &Scenario, rows: &[TrajectoryRow]) -> RunMetr
     }
 }
 
-/// Run a scenario offline.
+/// Run a scenario offline, keeping every row (and, in the sampled model, every channel
+/// record).
 pub fn simulate(scenario: &Scenario, model: DelayModel) -> Result<SimOutput, NonFinite> {
-    let (rows, faults) = match model {
-        DelayModel::Continuous => run_continuous(scenario)?,
-        DelayModel::Sampled => run_sampled(scenario)?,
-    };
-    let metrics = metrics_from_rows(scenario, &rows);
+    let mut sink = Collect::default();
+    let faults = simulate_into(scenario, model, &mut sink)?;
+    let metrics = metrics_from_rows(scenario, &sink.rows);
     Ok(SimOutput {
-        rows,
+        rows: sink.rows,
+        channel: sink.channel,
         metrics,
         faults,
     })
+}
+
+/// Run a scenario offline, handing rows and channel records to `sink` as they are produced.
+pub fn simulate_into(
+    scenario: &Scenario,
+    model: DelayModel,
+    sink: &mut dyn Sink,
+) -> Result<Faults, NonFinite> {
+    match model {
+        DelayModel::Continuous => run_continuous(scenario, sink),
+        DelayModel::Sampled => run_sampled(scenario, sink),
+    }
 }
 
 fn check(side: Side, t_s: f64, step: u64, s: &SideState) -> Result<(), NonFinite> {
@@ -175,106 +188,102 @@ fn row(
     }
 }
 
-/// The receiving end of one direction of the sampled model: a delay line and a hold.
-#[derive(Debug, Clone)]
-pub struct SampledLink {
-    line: DelayLine<Vec2>,
-    held_seq: Option<u64>,
-    held_x_m: Vec2,
+/// Where a run's output goes, as it is produced: rows and channel records are handed over one
+/// by one, so a caller can stream them to disk instead of holding the run in memory.
+pub trait Sink {
+    /// A logged row.
+    fn row(&mut self, row: &TrajectoryRow);
+    /// The fate of one sample (sampled model only).
+    fn channel(&mut self, _record: ChannelRecord) {}
 }
 
-impl SampledLink {
-    /// A link that holds `x0_m` (the sender's initial position) until a sample arrives.
-    pub fn new(x0_m: Vec2) -> Self {
-        SampledLink {
-            line: DelayLine::new(),
-            held_seq: None,
-            held_x_m: x0_m,
+/// A sink that keeps everything (what [`simulate`] returns).
+#[derive(Debug, Default)]
+pub struct Collect {
+    /// The rows.
+    pub rows: Vec<TrajectoryRow>,
+    /// The channel records, in the order the samples were sent.
+    pub channel: Vec<ChannelRecord>,
+}
+
+impl Sink for Collect {
+    fn row(&mut self, row: &TrajectoryRow) {
+        self.rows.push(*row);
+    }
+    fn channel(&mut self, record: ChannelRecord) {
+        self.channel.push(record);
+    }
+}
+
+impl TrajectoryRow {
+    /// The row of one instant from the two sides' own log rows (offline and after a
+    /// distributed run alike).
+    pub fn from_sides(sc: &Scenario, m: &SideRow, s: &SideRow) -> TrajectoryRow {
+        let t_s = m.t_s;
+        TrajectoryRow {
+            t_s,
+            x_m: m.x_m,
+            x_s: s.x_m,
+            v_m: m.xd_m_s,
+            v_s: s.xd_m_s,
+            a_hat_m: m.a_hat,
+            a_hat_s: s.a_hat,
+            tm_s: sc.tm.delay_s(t_s),
+            ts_s: sc.ts.delay_s(t_s),
+            f_h: m.f_h_n,
+            x_s_at_master: m.remote_x_m,
+            x_m_at_slave: s.remote_x_m,
+            tau_m: m.tau_nm,
+            tau_s: s.tau_nm,
         }
     }
-    /// The sender emits sample `seq` of position `x_m` at `t_send_s`.
-    pub fn send(&mut self, delay: &DelayProfile, seq: u64, t_send_s: f64, x_m: Vec2) {
-        self.line.push(t_send_s + delay.delay_s(t_send_s), seq, x_m);
-    }
-    /// Deliver everything due at `now_s` and return the held position (the delivered sample
-    /// with the highest sequence number so far) and whether a new sample was taken.
-    pub fn receive(&mut self, now_s: f64) -> (Vec2, bool) {
-        let mut fresh = false;
-        while let Some((_, seq, x)) = self.line.pop_due(now_s + DELIVERY_EPS_S) {
-            if self.held_seq.is_none_or(|h| seq > h) {
-                self.held_seq = Some(seq);
-                self.held_x_m = x;
-                fresh = true;
-            }
-        }
-        (self.held_x_m, fresh)
-    }
 }
 
-/// The link monitor of the side that receives `from`'s samples.
-pub fn link_monitor(sc: &Scenario, from: Side) -> LinkMonitor {
-    LinkMonitor::new(sc.link.timeout_s, sc.delay_from(from).upper_bound_s())
-}
-
-fn run_sampled(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFinite> {
-    let master = sc.arm_side(Side::Master);
-    let slave = sc.arm_side(Side::Slave);
-    let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
+/// The sampled model: each side an [`ArmLoop`], each direction a [`ChannelModel`] feeding the
+/// other side's [`Receiver`], in the order a process does it (publish, release, finish).
+fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinite> {
+    let mut master = ArmLoop::new(sc, Side::Master);
+    let mut slave = ArmLoop::new(sc, Side::Slave);
     // to_slave carries master samples (Tm), to_master slave samples (Ts).
-    let mut to_slave = SampledLink::new(sc.master.x0_m);
-    let mut to_master = SampledLink::new(sc.slave.x0_m);
-    let mut mon_m = link_monitor(sc, Side::Slave);
-    let mut mon_s = link_monitor(sc, Side::Master);
-    let mut faults = Faults::default();
-    let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
-    let (km, ks) = (
-        sc.master.controller.kinematics,
-        sc.slave.controller.kinematics,
-    );
+    let mut m_to_s = ChannelModel::new(sc, Side::Master);
+    let mut s_to_m = ChannelModel::new(sc, Side::Slave);
+    let mut to_slave = Receiver::new(sc.master.x0_m);
+    let mut to_master = Receiver::new(sc.slave.x0_m);
     for i in 0..=sc.steps {
+        let pm = master.begin(i)?;
+        let ps = slave.begin(i)?;
+        for (p, model, rx) in [
+            (&pm, &mut m_to_s, &mut to_slave),
+            (&ps, &mut s_to_m, &mut to_master),
+        ] {
+            let d = model.decide(p.seq, p.t_send_s);
+            if let Some(due_s) = d.due_s {
+                if d.fate(sc.duration_s) == Fate::Delivered {
+                    rx.push(due_s, p.seq, p.x_m);
+                }
+            }
+            sink.channel(ChannelRecord::of(
+                model.from(),
+                p.seq,
+                p.t_send_s,
+                &d,
+                sc.duration_s,
+            ));
+        }
         let t = sc.t_s(i);
-        check(Side::Master, t, i, &sm)?;
-        check(Side::Slave, t, i, &ss)?;
-        // Each side publishes its sample of t_i (unless a scheduled outage eats it), then
-        // reads what has arrived by t_i.
-        if !sc.channel.in_outage(Side::Master, t) {
-            to_slave.send(&sc.tm, i, t, km.forward(sm.q_rad()));
+        let om = master.finish(i, to_master.release(t));
+        let os = slave.finish(i, to_slave.release(t));
+        if let (Some(m), Some(s)) = (om.row, os.row) {
+            sink.row(&TrajectoryRow::from_sides(sc, &m, &s));
         }
-        if !sc.channel.in_outage(Side::Slave, t) {
-            to_master.send(&sc.ts, i, t, ks.forward(ss.q_rad()));
-        }
-        let (rm, fresh_m) = to_master.receive(t);
-        let (rs, fresh_s) = to_slave.receive(t);
-        if fresh_m {
-            mon_m.on_sample(t);
-        }
-        if fresh_s {
-            mon_s.on_sample(t);
-        }
-        let (link_m, link_s) = (mon_m.check(t), mon_s.check(t));
-        if i % sc.log_every == 0 || i == sc.steps {
-            rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
-        }
-        if i == sc.steps {
-            break;
-        }
-        faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
-        faults.slave_saturated_ticks += slave.saturates(&ss, rs) as u64;
-        let damp = sc.link.on_outage == OnOutage::Damp;
-        sm = if damp && link_m == LinkState::Lost {
-            master.step_decoupled(t, &sm, sc.dt_s)
-        } else {
-            master.step(t, &sm, sc.dt_s, |_| rm)
-        };
-        ss = if damp && link_s == LinkState::Lost {
-            slave.step_decoupled(t, &ss, sc.dt_s)
-        } else {
-            slave.step(t, &ss, sc.dt_s, |_| rs)
-        };
     }
-    faults.master_link = mon_m.stats(sc.duration_s);
-    faults.slave_link = mon_s.stats(sc.duration_s);
-    Ok((rows, faults))
+    let end_s = sc.duration_s;
+    Ok(Faults {
+        master_link: master.link_stats(end_s),
+        slave_link: slave.link_stats(end_s),
+        master_saturated_ticks: master.saturated_ticks(),
+        slave_saturated_ticks: slave.saturated_ticks(),
+    })
 }
 
 /// Step-grid history of one side's position for the continuous model.
@@ -310,7 +319,7 @@ impl History {
 }
 
 /// The continuous model has no samples, so no outages; saturation is counted.
-fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFinite> {
+fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinite> {
     let master = sc.arm_side(Side::Master);
     let slave = sc.arm_side(Side::Slave);
     let (km, ks) = (
@@ -329,7 +338,6 @@ fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFini
         dt_s: sc.dt_s,
         x_m: Vec::with_capacity(cap),
     };
-    let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
     let mut faults = Faults::default();
     for i in 0..=sc.steps {
         let t = sc.t_s(i);
@@ -350,7 +358,7 @@ fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFini
             let rm = hs.read(t - ts[0], t, xs);
             let rs = hm.read(t - tm[0], t, xm);
             if log {
-                rows.push(row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
+                sink.row(&row(sc, t, (&master, &sm, rm), (&slave, &ss, rs)));
             }
             if limited && i < sc.steps {
                 faults.master_saturated_ticks += master.saturates(&sm, rm) as u64;
@@ -386,5 +394,5 @@ fn run_continuous(sc: &Scenario) -> Result<(Vec<TrajectoryRow>, Faults), NonFini
         sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
         ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
     }
-    Ok((rows, faults))
+    Ok(faults)
 }

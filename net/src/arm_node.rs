@@ -2,23 +2,25 @@
 //! controller half (from `common`), stepped on absolute deadlines, publishing its state every
 //! tick and controlling with the latest delayed state of the other arm.
 //!
-//! Each tick `i` at `epoch + i dt`: publish the state of `t_i`, read the held remote sample,
-//! log, then advance the plant by exactly `dt` (a late tick is counted, never stretched).
+//! Each tick `i` at `epoch + i dt` is `common::tick::ArmLoop`'s, the same the offline sampled
+//! model runs: publish the state of `t_i`, wait for the tick's inputs (lockstep only), release
+//! what is due from the inbox, then supervise, log and advance the plant by exactly `dt` (a
+//! late tick is counted, never stretched).
 
-use crate::clock::{Clock, SystemClock};
-use crate::exit::BadInput;
+use crate::clock::{Clock, Lockstep, SystemClock};
 use crate::inbox::{Inbox, InboxReport};
 use crate::node::{NodeArgs, StopFlag};
 use crate::secure::Identity;
 use crate::session::{self, Keys, DEFAULT_ENDPOINT};
 use crate::start;
 use crate::stats::{spread, Spread};
-use crate::wire::{encode, StateMsg};
+use crate::wire::{encode, ClockMode, StateMsg};
 use anyhow::{bail, Context, Result};
+use common::channel::ChannelModel;
 use common::link::{LinkState, OnOutage};
-use common::Side;
+use common::tick::{ArmLoop, SideRow};
+use common::{Side, Vec2};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use zenoh::qos::{CongestionControl, Priority};
@@ -27,6 +29,10 @@ use zenoh::Wait;
 /// States the sender thread may hold, 0.25 s at 1 kHz: longer than any VM stall seen, short
 /// enough that what is queued behind a cut link is not much older than the cut.
 const SEND_QUEUE: usize = 256;
+
+/// How long an arm that finished waits for its sender to hand over its last states, and then
+/// for the emulator's receipt of the last one, at most.
+const SENDER_FLUSH: Duration = Duration::from_secs(5);
 
 /// A tick later than this after its deadline counts as late, ns (a tenth of a 1 kHz period).
 pub const LATE_THRESHOLD_NS: u64 = 100_000;
@@ -90,8 +96,15 @@ pub struct ArmReport {
     pub reason: Option<String>,
     /// t = 0, ns since the Unix epoch.
     pub epoch_unix_ns: u64,
+    /// `real` or `lockstep` (then the timing figures are virtual and mean nothing).
+    #[serde(default)]
+    pub clock: ClockMode,
     /// Tick timing.
     pub timing: Timing,
+    /// Wall-clock time from the first tick to the end of the last, s (in lockstep: how fast
+    /// virtual time ran).
+    #[serde(default)]
+    pub loop_wall_s: f64,
     /// The delayed input.
     pub inbox: InboxReport,
     /// Samples handed to the sender.
@@ -108,21 +121,60 @@ pub struct ArmReport {
     pub saturated_ticks: u64,
 }
 
+impl ArmRow {
+    /// The row of a logged tick, with its lateness.
+    pub fn of(r: &SideRow, lateness_us: f64) -> ArmRow {
+        ArmRow {
+            step: r.step,
+            t_s: r.t_s,
+            x1_m: r.x_m[0],
+            x2_m: r.x_m[1],
+            v1_m_s: r.xd_m_s[0],
+            v2_m_s: r.xd_m_s[1],
+            remote_x1_m: r.remote_x_m[0],
+            remote_x2_m: r.remote_x_m[1],
+            remote_seq: r.remote_seq.map_or(-1, |s| s as i64),
+            tau1_nm: r.tau_nm[0],
+            tau2_nm: r.tau_nm[1],
+            ahat1: r.a_hat[0],
+            ahat2: r.a_hat[1],
+            fh1_n: r.f_h_n[0],
+            fh2_n: r.f_h_n[1],
+            lateness_us,
+        }
+    }
+
+    /// The arm's own log row, as the offline model produces it.
+    pub fn side_row(&self) -> SideRow {
+        SideRow {
+            step: self.step,
+            t_s: self.t_s,
+            x_m: Vec2::new(self.x1_m, self.x2_m),
+            xd_m_s: Vec2::new(self.v1_m_s, self.v2_m_s),
+            remote_x_m: Vec2::new(self.remote_x1_m, self.remote_x2_m),
+            remote_seq: u64::try_from(self.remote_seq).ok(),
+            tau_nm: Vec2::new(self.tau1_nm, self.tau2_nm),
+            a_hat: Vec2::new(self.ahat1, self.ahat2),
+            f_h_n: Vec2::new(self.fh1_n, self.fh2_n),
+        }
+    }
+}
+
 /// Run one arm until the scenario ends (or a signal stops it), writing `<side>.csv` and
 /// `<side>.json` into `args.out`.
 pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     let loaded = args.scenario.load()?;
     let sc = loaded.scenario.clone();
     let keys = Keys::new(&args.session)?;
-    if !(args.start_timeout_s.is_finite() && args.start_timeout_s > 0.0) {
-        return Err(BadInput(format!(
-            "--start-timeout-s: must be > 0, got {}",
-            args.start_timeout_s
-        ))
-        .into());
-    }
+    args.check()?;
     let stop = StopFlag::install()?;
-    let clock = Arc::new(SystemClock::new(args.sleep));
+    let lockstep = (args.clock == ClockMode::Lockstep).then(|| {
+        Arc::new(Lockstep::new(Duration::from_secs_f64(args.stall_timeout_s)))
+    });
+    let clock: Arc<dyn Clock> = match &lockstep {
+        Some(l) => l.clone(),
+        None => Arc::new(SystemClock::new(args.sleep)),
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
@@ -135,16 +187,19 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     // that blocks on a cut link would freeze the control loop (with the put inline, a 2 s
     // partition froze the slave's loop for 2 s). The sender blocks instead (`Block`: no sample
     // is lost to a VM stall of the Zenoh threads); when its queue is full the loop drops the
-    // sample and counts it.
+    // sample and counts it (real time) or waits (lockstep: nothing may be lost).
     let publisher = session
         .declare_publisher(keys.state(side))
-        .express(true)
+        // Real time: each state on its own, now. Lockstep: let Zenoh batch them (throughput
+        // is what counts, and the lookahead hides the batching delay).
+        .express(args.clock == ClockMode::Real)
         .congestion_control(CongestionControl::Block)
         .priority(Priority::RealTime)
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.state(side)))?;
     let (outbox, outgoing) = std::sync::mpsc::sync_channel::<Vec<u8>>(SEND_QUEUE);
     let state_key = keys.state(side);
+    let (sender_done, sender_finished) = std::sync::mpsc::channel::<()>();
     std::thread::Builder::new()
         .name(format!("{side}-send"))
         .spawn(move || {
@@ -153,14 +208,18 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
                     tracing::warn!("publishing on {state_key}: {e}");
                 }
             }
+            let _ = sender_done.send(());
         })
         .context("starting the sender thread")?;
     let remote = side.other();
+    // In lockstep the other arm may run ahead of this one by its own lookahead.
+    let ahead_s = ChannelModel::new(&sc, side).min_delay_s() + sc.dt_s;
     let inbox = Arc::new(Mutex::new(Inbox::new(
         &args.session,
         sc.dt_s,
-        sc.delay_from(remote).clone(),
+        &ChannelModel::new(&sc, remote),
         sc.side(remote).x0_m,
+        lockstep.clone().map(|l| (l, ahead_s)),
     )));
     let _sub = {
         let inbox = inbox.clone();
@@ -178,38 +237,40 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.delayed(remote)))?
     };
 
+    let receipts = start::Receipts::watch(&session, &keys, &args.session)?;
     let sha: [u8; 32] = loaded.fingerprint_bytes();
-    let (epoch, _token) = start::arm_wait_for_start(
+    let (epoch, token) = start::arm_wait_for_start(
         &session,
         &keys,
         &args.session,
         side,
         sha,
+        args.clock,
         Duration::from_secs_f64(args.start_timeout_s),
         &stop,
     )?;
+    if let Some(l) = &lockstep {
+        l.set_now(epoch);
+    }
     inbox.lock().expect("inbox lock").set_epoch(epoch);
     tracing::info!(
-        "{side}: t = 0 at unix {epoch} ns; running {} steps of {} s",
+        "{side}: t = 0 at unix {epoch} ns; running {} steps of {} s ({} clock)",
         sc.steps,
-        sc.dt_s
+        sc.dt_s,
+        args.clock.name()
     );
 
-    let arm = sc.arm_side(side);
-    let kin = sc.side(side).controller.kinematics;
-    let mut state = sc.side(side).initial_state();
+    let mut arm = ArmLoop::new(&sc, side);
     let dt_ns = (sc.dt_s * 1e9).round() as u64;
     let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
     let mut lateness_us = Vec::with_capacity(sc.steps as usize);
     let mut late_ticks = 0u64;
     let mut published = 0u64;
     let mut send_overflow = 0u64;
-    let mut saturated_ticks = 0u64;
     let mut reason = None;
-    let mut monitor = common::sim::link_monitor(&sc, remote);
-    let mut link_was = LinkState::Waiting;
     let damp = sc.link.on_outage == OnOutage::Damp;
     clock.prepare_thread();
+    let mut loop_started: Option<std::time::Instant> = None;
 
     for i in 0..=sc.steps {
         if stop.raised() {
@@ -219,99 +280,97 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         let deadline = epoch + i * dt_ns;
         clock.sleep_until(deadline);
         let lateness_ns = clock.now_unix_ns().saturating_sub(deadline);
-        let t = sc.t_s(i);
-        if !state.is_finite() {
-            reason = Some(format!(
-                "the {side} state became non-finite at t = {t:.6} s (step {i}): {:?}",
-                state.0.as_slice()
-            ));
-            break;
-        }
-        let x = kin.forward(state.q_rad());
-        let xd = kin.jacobian(state.q_rad()) * state.qd_rad_s();
-        let msg = StateMsg {
-            session: args.session.clone(),
-            seq: i,
-            t_send_s: t,
-            send_unix_ns: clock.now_unix_ns(),
-            x_m: [x[0], x[1]],
-            xd_m_s: [xd[0], xd[1]],
+        loop_started.get_or_insert_with(std::time::Instant::now);
+        let sample = match arm.begin(i) {
+            Ok(s) => s,
+            Err(e) => {
+                reason = Some(e.to_string());
+                break;
+            }
         };
-        match outbox.try_send(encode(&msg)) {
+        let payload = encode(&StateMsg {
+            session: args.session.clone(),
+            seq: sample.seq,
+            t_send_s: sample.t_send_s,
+            send_unix_ns: clock.now_unix_ns(),
+            x_m: [sample.x_m[0], sample.x_m[1]],
+            xd_m_s: [sample.xd_m_s[0], sample.xd_m_s[1]],
+        });
+        // Lockstep waits for room (nothing may be lost), still answering a stop; real time
+        // drops and counts.
+        let mut handed = outbox.try_send(payload);
+        while lockstep.is_some() && !stop.raised() {
+            match handed {
+                Err(std::sync::mpsc::TrySendError::Full(p)) => {
+                    std::thread::sleep(Duration::from_micros(20));
+                    handed = outbox.try_send(p);
+                }
+                _ => break,
+            }
+        }
+        match handed {
             Ok(()) => published += 1,
             Err(std::sync::mpsc::TrySendError::Full(_)) => send_overflow += 1,
             Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
                 bail!("{side}: the sender thread ended")
             }
         }
-        let ((x_remote, remote_seq), fresh) = {
-            let mut inbox = inbox.lock().expect("inbox lock");
-            (inbox.held(), inbox.take_fresh())
-        };
-        if fresh {
-            monitor.on_sample(t);
-        }
-        let link = monitor.check(t);
-        if link != link_was {
-            match link {
-                LinkState::Lost => tracing::warn!(
-                    "{side}: input silent for more than {} s at t = {t:.3} s: {}",
-                    sc.link.timeout_s,
-                    if damp {
-                        "damping and gravity only"
-                    } else {
-                        "holding the last received position"
-                    }
-                ),
-                LinkState::Up if link_was == LinkState::Lost => {
-                    tracing::info!("{side}: input back at t = {t:.3} s, tracking again")
-                }
-                _ => {}
-            }
-            link_was = link;
-        }
-        if i % sc.log_every == 0 || i == sc.steps {
-            let out = arm.outputs(t, &state, x_remote);
-            rows.push(ArmRow {
-                step: i,
-                t_s: t,
-                x1_m: out.x_m[0],
-                x2_m: out.x_m[1],
-                v1_m_s: out.xd_m_s[0],
-                v2_m_s: out.xd_m_s[1],
-                remote_x1_m: x_remote[0],
-                remote_x2_m: x_remote[1],
-                remote_seq: remote_seq.map_or(-1, |s| s as i64),
-                tau1_nm: out.tau_nm[0],
-                tau2_nm: out.tau_nm[1],
-                ahat1: state.a_hat()[0],
-                ahat2: state.a_hat()[1],
-                fh1_n: out.f_h_n[0],
-                fh2_n: out.f_h_n[1],
-                lateness_us: lateness_ns as f64 * 1e-3,
-            });
-        }
-        if i == sc.steps {
+        if let Err(e) = clock.await_inputs(i) {
+            reason = Some(format!("{side}: {e}"));
             break;
         }
-        lateness_us.push(lateness_ns as f64 * 1e-3);
-        if lateness_ns > LATE_THRESHOLD_NS {
-            late_ticks += 1;
+        let t = arm.t_s(i);
+        let held = inbox.lock().expect("inbox lock").release(t);
+        let out = arm.finish(i, held);
+        match out.link_change {
+            Some((_, LinkState::Lost)) => tracing::warn!(
+                "{side}: input silent for more than {} s at t = {t:.3} s: {}",
+                sc.link.timeout_s,
+                if damp {
+                    "damping and gravity only"
+                } else {
+                    "holding the last received position"
+                }
+            ),
+            Some((LinkState::Lost, LinkState::Up)) => {
+                tracing::info!("{side}: input back at t = {t:.3} s, tracking again")
+            }
+            _ => {}
         }
-        saturated_ticks += arm.saturates(&state, x_remote) as u64;
-        state = if damp && link == LinkState::Lost {
-            arm.step_decoupled(t, &state, sc.dt_s)
-        } else {
-            arm.step(t, &state, sc.dt_s, |_| x_remote)
-        };
+        if let Some(r) = out.row {
+            rows.push(ArmRow::of(&r, lateness_ns as f64 * 1e-3));
+        }
+        if i < sc.steps {
+            lateness_us.push(lateness_ns as f64 * 1e-3);
+            if lateness_ns > LATE_THRESHOLD_NS {
+                late_ticks += 1;
+            }
+        }
     }
+    let loop_wall_s = loop_started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+    // Let the sender hand over what it holds before the liveliness token goes (the emulator
+    // takes the token's end to mean no more samples will come); bounded, because a dead link
+    // can block a put, and a stopped run must still write its files.
+    drop(outbox);
+    let flush = if reason.is_none() { SENDER_FLUSH } else { Duration::from_millis(200) };
+    if sender_finished.recv_timeout(flush).is_err() {
+        tracing::warn!("{side}: the sender had not handed everything over after {flush:?}");
+    } else if reason.is_none() && !receipts.wait_for(side, sc.steps, SENDER_FLUSH) {
+        // A put returns once Zenoh has queued it; the emulator's receipt says it arrived.
+        tracing::warn!(
+            "{side}: no receipt for the last state from the channel emulator within {SENDER_FLUSH:?}"
+        );
+    }
+    drop(token);
 
-    let ticks = lateness_us.len() as u64;
+    let ticks = arm.stepped();
     let report = ArmReport {
         side: side.name().to_string(),
         completed: reason.is_none(),
         reason: reason.clone(),
         epoch_unix_ns: epoch,
+        clock: args.clock,
+        loop_wall_s,
         timing: Timing {
             ticks,
             late_ticks,
@@ -321,19 +380,22 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         published,
         send_overflow,
         cpu_time_s: crate::stats::cpu_time_s(),
-        link: monitor.stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
-        saturated_ticks,
+        link: arm.link_stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
+        saturated_ticks: arm.saturated_ticks(),
     };
-    write_rows(&args.out.join(format!("{}.csv", side.name())), &rows)?;
-    write_report(&args.out.join(format!("{}.json", side.name())), &report)?;
+    crate::files::write_csv(&args.out.join(format!("{}.csv", side.name())), &rows)?;
+    crate::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;
+    drop(_sub);
+    session::close_within(session, session::CLOSE_WITHIN);
     tracing::info!(
-        "{side}: {} ticks, {} late, lateness p50 {:.1} us p99 {:.1} us max {:.1} us; accepted {} samples, rejected {:?}",
+        "{side}: {} ticks, {} late, lateness p50 {:.1} us p99 {:.1} us max {:.1} us; accepted {} samples ({} late), rejected {:?}",
         report.timing.ticks,
         report.timing.late_ticks,
         report.timing.lateness_us.p50,
         report.timing.lateness_us.p99,
         report.timing.lateness_us.max,
         report.inbox.accepted,
+        report.inbox.late,
         report.inbox.rejected
     );
     if let Some(r) = reason {
@@ -342,40 +404,3 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     Ok(())
 }
 
-/// Write an arm's rows.
-pub fn write_rows(path: &Path, rows: &[ArmRow]) -> Result<()> {
-    let mut w =
-        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
-    for r in rows {
-        w.serialize(r)?;
-    }
-    w.flush()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
-}
-
-/// Read an arm's rows back.
-pub fn read_rows(path: &Path) -> Result<Vec<ArmRow>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("opening {}", path.display()))?;
-    r.deserialize()
-        .enumerate()
-        .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
-        .collect()
-}
-
-/// Write a JSON report atomically.
-pub fn write_report(path: &Path, value: &impl Serialize) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(value)? + "\n")
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
-
-/// Read a JSON report.
-pub fn read_report<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}

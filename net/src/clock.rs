@@ -1,6 +1,14 @@
-//! The clock seam: every reading of the wall clock and every sleep of the real-time programs
-//! goes through [`Clock`], so that a virtual-time implementation can replace it (lockstep
-//! reproduction of the offline run) without touching the loops.
+//! The clock seam: every reading of the clock and every wait of the arm loop goes through
+//! [`Clock`], so the same loop runs in real time ([`SystemClock`]) or in virtual time
+//! ([`Lockstep`]), where it reproduces the offline run exactly.
+//!
+//! An arm's tick `i` waits twice: [`Clock::sleep_until`] its deadline `epoch + i dt` before it
+//! publishes, and [`Clock::await_inputs`] after, until every sample it must use at tick `i`
+//! is in its inbox. In real time the first is the wall clock and the second returns at once
+//! (what has arrived is what there is). In lockstep the first returns at once and the second
+//! waits for the channel emulator's grant (conservative parallel discrete-event simulation:
+//! the emulator grants each arm the ticks whose inputs it has already relayed, which runs
+//! ahead of the other arm by the channel's lower delay bound).
 //!
 //! On one host (or in containers on one host) all programs share the system clock, which is
 //! all the timing here needs. A multi-host run needs the hosts' clocks synchronised well below
@@ -18,6 +26,103 @@ pub trait Clock: Send + Sync {
     fn sleep_until(&self, deadline_unix_ns: u64);
     /// Set up the calling thread for precise sleeps (called once by each sleeping thread).
     fn prepare_thread(&self) {}
+    /// Return once the inputs of tick `tick` are known. Real time: at once.
+    fn await_inputs(&self, _tick: u64) -> Result<(), Stalled> {
+        Ok(())
+    }
+    /// Does this clock measure real time? (Lateness and delay errors mean nothing otherwise.)
+    fn is_real(&self) -> bool {
+        true
+    }
+}
+
+/// Lockstep: no grant came for a tick within the stall timeout.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("lockstep: no grant for tick {tick} within {timeout_s} s (is the channel emulator or the other arm stopped?)")]
+pub struct Stalled {
+    /// The tick waited for.
+    pub tick: u64,
+    /// How long it waited, s.
+    pub timeout_s: f64,
+}
+
+/// Virtual time for the lockstep mode. The arm's inbox hands it the emulator's grants
+/// ([`Lockstep::grant`]); the loop's [`Clock::await_inputs`] waits for them. `now` is the
+/// deadline of the current tick, so stamps are `epoch + t_i`.
+#[derive(Debug)]
+pub struct Lockstep {
+    now_unix_ns: std::sync::atomic::AtomicU64,
+    granted: std::sync::Mutex<u64>,
+    wake: std::sync::Condvar,
+    stall_timeout: Duration,
+}
+
+impl Lockstep {
+    /// A virtual clock at `epoch_unix_ns` (set later with [`Lockstep::set_now`] if unknown)
+    /// that gives up waiting for a grant after `stall_timeout`.
+    pub fn new(stall_timeout: Duration) -> Lockstep {
+        Lockstep {
+            now_unix_ns: std::sync::atomic::AtomicU64::new(0),
+            granted: std::sync::Mutex::new(0),
+            wake: std::sync::Condvar::new(),
+            stall_timeout,
+        }
+    }
+
+    /// Set virtual now.
+    pub fn set_now(&self, unix_ns: u64) {
+        self.now_unix_ns
+            .store(unix_ns, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The emulator grants ticks `0..ticks` (grants only ever grow).
+    pub fn grant(&self, ticks: u64) {
+        let mut g = self.granted.lock().unwrap_or_else(|p| p.into_inner());
+        if ticks > *g {
+            *g = ticks;
+            self.wake.notify_all();
+        }
+    }
+
+    /// Ticks granted so far.
+    pub fn granted(&self) -> u64 {
+        *self.granted.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl Clock for Lockstep {
+    fn now_unix_ns(&self) -> u64 {
+        self.now_unix_ns.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Virtual time jumps to the deadline.
+    fn sleep_until(&self, deadline_unix_ns: u64) {
+        self.set_now(deadline_unix_ns);
+    }
+
+    fn await_inputs(&self, tick: u64) -> Result<(), Stalled> {
+        let mut g = self.granted.lock().unwrap_or_else(|p| p.into_inner());
+        let deadline = std::time::Instant::now() + self.stall_timeout;
+        while *g <= tick {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(Stalled {
+                    tick,
+                    timeout_s: self.stall_timeout.as_secs_f64(),
+                });
+            }
+            g = self
+                .wake
+                .wait_timeout(g, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+        Ok(())
+    }
+
+    fn is_real(&self) -> bool {
+        false
+    }
 }
 
 /// How [`SystemClock`] waits for a deadline.
@@ -95,5 +200,33 @@ impl Clock for SystemClock {
                 std::thread::yield_now();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lockstep_waits_for_its_grant_and_gives_up_on_a_stall() {
+        let c = std::sync::Arc::new(Lockstep::new(Duration::from_millis(300)));
+        c.grant(3);
+        assert_eq!(c.await_inputs(2), Ok(()));
+        let granter = {
+            let c = c.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(50));
+                c.grant(5);
+            })
+        };
+        assert_eq!(c.await_inputs(4), Ok(()));
+        granter.join().unwrap();
+        c.grant(1); // grants never shrink
+        assert_eq!(c.granted(), 5);
+        let e = c.await_inputs(5).unwrap_err();
+        assert_eq!(e.tick, 5);
+        c.sleep_until(42);
+        assert_eq!(c.now_unix_ns(), 42);
+        assert!(!c.is_real());
     }
 }

@@ -9,6 +9,7 @@
 //! - [`clock`]: the seam through which every clock reading and every sleep goes.
 //! - [`inbox`]: validation and hold of an arm's delayed input.
 //! - [`arm_node`]: the real-time loop the master and slave programs run.
+//! - [`files`]: the run folder's files (atomic writes, the CSV codec of every row type).
 //! - [`node`], [`scenario_args`], [`exit`]: flags, logging, signals, exit codes.
 //!
 //! Invariants: call sites never name bincode; nothing here integrates dynamics (that is
@@ -17,6 +18,7 @@
 pub mod arm_node;
 pub mod clock;
 pub mod exit;
+pub mod files;
 pub mod inbox;
 pub mod node;
 pub mod scenario_args;

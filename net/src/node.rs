@@ -4,6 +4,7 @@
 use crate::clock::SleepStrategy;
 use crate::scenario_args::ScenarioArgs;
 use crate::session::ZenohArgs;
+use crate::wire::ClockMode;
 use anyhow::Result;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -29,6 +30,48 @@ pub struct NodeArgs {
     /// How the real-time loop waits for its deadlines.
     #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
     pub sleep: SleepStrategy,
+    /// `real`: wall-clock deadlines. `lockstep`: virtual time, each tick as soon as its inputs
+    /// are known; reproduces `teleop sim --delay-model sampled` exactly. All three programs
+    /// must use the same.
+    #[arg(long, value_enum, default_value_t = ClockMode::Real)]
+    pub clock: ClockMode,
+    /// Lockstep: give up when no progress is possible for this long (a stopped or dead
+    /// program), s.
+    #[arg(long, default_value_t = 20.0)]
+    pub stall_timeout_s: f64,
+    /// Channel emulator, real time: relay each sample this long before its due instant, s.
+    /// The receiving arm holds it until its due tick, so the lead changes nothing in the
+    /// channel; it only has to cover the hop and the machine's stalls, or the sample arrives
+    /// after its tick and is used one tick late (counted as late).
+    #[arg(long, default_value_t = DEFAULT_RELAY_LEAD_S)]
+    pub relay_lead_s: f64,
+}
+
+/// Default of `--relay-lead-s`: above the longest stalls seen on this kind of machine (the
+/// virtual CPUs stop for up to 60 ms with nothing running, 135 ms with a run's three
+/// processes on two cores; see BENCHMARKS.md).
+pub const DEFAULT_RELAY_LEAD_S: f64 = 0.25;
+
+impl NodeArgs {
+    /// Check the numeric flags (exit 2 naming the flag).
+    pub fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("--start-timeout-s", self.start_timeout_s),
+            ("--stall-timeout-s", self.stall_timeout_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(crate::exit::BadInput(format!("{name}: must be > 0, got {v}")).into());
+            }
+        }
+        if !(self.relay_lead_s.is_finite() && (0.0..=10.0).contains(&self.relay_lead_s)) {
+            return Err(crate::exit::BadInput(format!(
+                "--relay-lead-s: must be in [0, 10], got {}",
+                self.relay_lead_s
+            ))
+            .into());
+        }
+        Ok(())
+    }
 }
 
 /// The whole `main` of a real-time program: parse its flags (as `name`), log, run, map the

@@ -185,6 +185,22 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session> {
         .context("opening the Zenoh session")
 }
 
+/// How long a program that is done waits for its Zenoh session to close.
+pub const CLOSE_WITHIN: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Close `session`, waiting at most `within`: a QUIC peer that has already gone never
+/// acknowledges the close, and Zenoh would wait its full 10 s for it. The program is about to
+/// exit, which ends the closing thread if it is still waiting.
+pub fn close_within(session: zenoh::Session, within: std::time::Duration) {
+    use zenoh::Wait;
+    let (done, closed) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = session.close().wait();
+        let _ = done.send(());
+    });
+    let _ = closed.recv_timeout(within);
+}
+
 /// The key expressions of one session: `teleop/<session>/...`.
 #[derive(Debug, Clone)]
 pub struct Keys {

@@ -9,7 +9,7 @@
 use crate::clock::Clock;
 use crate::node::StopFlag;
 use crate::session::Keys;
-use crate::wire::{decode, encode, StartMsg};
+use crate::wire::{decode, encode, ClockMode, ReceivedMsg, StartMsg};
 use anyhow::{bail, Result};
 use common::Side;
 use std::collections::BTreeSet;
@@ -35,6 +35,7 @@ pub fn arm_wait_for_start(
     session_name: &str,
     side: Side,
     scenario_sha256: [u8; 32],
+    clock: ClockMode,
     timeout: Duration,
     stop: &StopFlag,
 ) -> Result<(u64, zenoh::liveliness::LivelinessToken)> {
@@ -70,6 +71,14 @@ pub fn arm_wait_for_start(
                 hex(&m.scenario_sha256),
                 hex(&scenario_sha256)
             ),
+            Ok(m) if m.clock != clock => {
+                return Err(crate::exit::BadInput(format!(
+                    "{side}: the channel emulator runs with --clock {} but this program with --clock {}: start all three with the same --clock",
+                    m.clock.name(),
+                    clock.name()
+                ))
+                .into())
+            }
             Ok(m) => return Ok((m.epoch_unix_ns, token)),
             Err(mpsc::RecvTimeoutError::Timeout) => {
                 if Instant::now() >= deadline {
@@ -250,4 +259,61 @@ impl RunningEpoch {
         }
         best
     }
+}
+
+/// An arm's watch of the emulator's receipts ([`ReceivedMsg`] on the start topic).
+pub struct Receipts {
+    rx: mpsc::Receiver<ReceivedMsg>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Receipts {
+    /// Start watching (before the run, so no receipt is missed).
+    pub fn watch(session: &zenoh::Session, keys: &Keys, session_name: &str) -> Result<Receipts> {
+        let (tx, rx) = mpsc::channel();
+        let name = session_name.to_string();
+        let sub = session
+            .declare_subscriber(keys.start())
+            .callback(move |sample| {
+                if let Ok(m) = decode::<ReceivedMsg>(&sample.payload().to_bytes()) {
+                    if m.session == name {
+                        let _ = tx.send(m);
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.start()))?;
+        Ok(Receipts { rx, _sub: sub })
+    }
+
+    /// Wait until the emulator says it has `side`'s sample `last_seq`, at most `timeout`.
+    pub fn wait_for(&self, side: Side, last_seq: u64, timeout: Duration) -> bool {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok(m) => {
+                    let got = match side {
+                        Side::Master => m.master,
+                        Side::Slave => m.slave,
+                    };
+                    if got.is_some_and(|g| g >= last_seq) {
+                        return true;
+                    }
+                }
+                Err(_) => return false,
+            }
+        }
+    }
+}
+
+/// Publish a receipt once.
+pub fn announce_received(
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    msg: &ReceivedMsg,
+) -> Result<()> {
+    publisher
+        .put(encode(msg))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("announcing receipts: {e}"))
 }

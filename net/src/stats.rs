@@ -3,6 +3,9 @@
 /// Percentiles of a sample, in the sample's unit.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Spread {
+    /// First percentile.
+    #[serde(default)]
+    pub p01: f64,
     /// Median.
     pub p50: f64,
     /// 99th percentile.
@@ -24,6 +27,7 @@ pub fn spread(values: &mut [f64]) -> Spread {
         values[(((p * values.len() as f64).ceil() as usize).max(1) - 1).min(values.len() - 1)]
     };
     Spread {
+        p01: rank(0.01),
         p50: rank(0.50),
         p99: rank(0.99),
         max: values[values.len() - 1],

@@ -1,21 +1,32 @@
 //! The wire format: the one module that knows how messages look as bytes.
 //!
-//! A message is one version byte, one kind byte, then the message encoded with bincode 2
-//! (standard configuration, through serde). bincode's 3.x release is an empty tombstone, so the
-//! workspace pins 2.x; call sites never name bincode.
+//! A frame is one version byte, one kind byte, the message encoded with bincode 2 (standard
+//! configuration, through serde), and a CRC-32 (little endian) of everything before it.
+//! bincode's 3.x release is an empty tombstone, so the workspace pins 2.x; call sites never
+//! name bincode.
 //!
 //! Decoding rejects, with a reason that can be counted: an empty payload, a wrong version, a
-//! wrong kind, a malformed or oversized body, trailing bytes (a wrong length), and non-finite
-//! or absurd numbers. It never panics, whatever the bytes.
+//! wrong kind, a frame too short to hold a checksum, a checksum that does not match (bits
+//! flipped on the way: the channel's `corrupt` impairment, or a broken link), a malformed or
+//! oversized body, trailing bytes (a wrong length), and non-finite or absurd numbers. It never
+//! panics, whatever the bytes.
+//!
+//! Messages: the arms publish [`StateMsg`]; the channel emulator relays each one as a
+//! [`DeliveryMsg`] stamped with its due time, and in lockstep tells each arm how far it may
+//! advance with a [`GrantMsg`] on the same topic (so both arrive in the order sent); it
+//! announces t = 0 with [`StartMsg`] and what it has received with [`ReceivedMsg`].
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// Version of the wire format. Bump it on any change of a message's fields.
-pub const WIRE_VERSION: u8 = 1;
+/// Version of the wire format. Bump it on any change of a message's fields or of the frame.
+pub const WIRE_VERSION: u8 = 2;
 
 /// Largest body accepted, bytes: a bound on what a hostile length prefix can make us allocate.
 const MAX_BODY_BYTES: usize = 1024;
+
+/// Bytes of the checksum at the end of a frame.
+const CRC_BYTES: usize = 4;
 
 /// Largest magnitude accepted for a position (m) or velocity (m/s): an arm of these programs
 /// is a metre long; a value past this is garbage, not a measurement.
@@ -37,6 +48,9 @@ pub enum DecodeError {
     /// The second byte names another message kind (or is missing).
     #[error("message kind {0}, expected {1}")]
     Kind(u8, u8),
+    /// The frame's checksum does not match its bytes.
+    #[error("checksum mismatch")]
+    Checksum,
     /// The body does not decode (truncated, bad tag, oversized string).
     #[error("malformed body")]
     Malformed,
@@ -55,6 +69,7 @@ impl DecodeError {
             DecodeError::Empty => "empty",
             DecodeError::Version(_) => "version",
             DecodeError::Kind(..) => "kind",
+            DecodeError::Checksum => "checksum",
             DecodeError::Malformed => "malformed",
             DecodeError::TrailingBytes(_) => "length",
             DecodeError::BadValue(_) => "value",
@@ -72,8 +87,7 @@ pub trait WireMessage: Serialize + DeserializeOwned {
     }
 }
 
-/// One arm's state at one tick: what the master and the slave publish and the channel
-/// emulator relays unchanged.
+/// One arm's state at one tick: what the master and the slave publish.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateMsg {
     /// Session name the sender belongs to.
@@ -82,7 +96,7 @@ pub struct StateMsg {
     pub seq: u64,
     /// Simulation time of sending, `seq * dt`, s.
     pub t_send_s: f64,
-    /// Wall-clock time of sending, ns since the Unix epoch.
+    /// Wall-clock time of sending, ns since the Unix epoch (virtual in lockstep).
     pub send_unix_ns: u64,
     /// End-effector position, m.
     pub x_m: [f64; 2],
@@ -107,6 +121,121 @@ impl WireMessage for StateMsg {
     }
 }
 
+/// Why a well-formed sample does not belong to this run: the checks every receiver of a
+/// [`StateMsg`] applies (the channel emulator and each arm's inbox), written once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SampleError {
+    /// Another session's sample.
+    #[error("another session")]
+    Session,
+    /// The send time is not the sender's tick time `seq * dt`, or lies in the future.
+    #[error("send time inconsistent with the sequence number, or in the future")]
+    Time,
+}
+
+impl SampleError {
+    /// A short stable name for counting rejections by reason.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            SampleError::Session => "session",
+            SampleError::Time => "time",
+        }
+    }
+}
+
+impl StateMsg {
+    /// Check that this sample belongs to `session`, stepped at `dt_s`, and was not sent after
+    /// `latest_send_s` (now plus whatever lead the receiver allows).
+    pub fn check(&self, session: &str, dt_s: f64, latest_send_s: f64) -> Result<(), SampleError> {
+        if self.session != session {
+            return Err(SampleError::Session);
+        }
+        // Senders compute t_send as the product seq * dt, so it matches to rounding.
+        let consistent =
+            (self.t_send_s - self.seq as f64 * dt_s).abs() <= 1e-9 * (1.0 + self.t_send_s);
+        if !consistent || self.t_send_s > latest_send_s {
+            return Err(SampleError::Time);
+        }
+        Ok(())
+    }
+}
+
+/// A relayed sample: the sender's state, stamped by the channel emulator with the simulation
+/// time from which the receiver uses it (its first tick `t_i >= due_s`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeliveryMsg {
+    /// The sample as its sender published it.
+    pub state: StateMsg,
+    /// Due time, s of simulation time: `t_send + T(t_send) + jitter` (and the reorder rule).
+    pub due_s: f64,
+}
+
+impl WireMessage for DeliveryMsg {
+    const KIND: u8 = 3;
+    fn validate(&self) -> Result<(), DecodeError> {
+        self.state.validate()?;
+        if !(self.due_s.is_finite() && self.due_s >= self.state.t_send_s) {
+            return Err(DecodeError::BadValue("due_s"));
+        }
+        Ok(())
+    }
+}
+
+/// Lockstep: the receiving arm may run every tick `i < ticks`, because every sample due by
+/// then has already been relayed to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GrantMsg {
+    /// Session name.
+    pub session: String,
+    /// Ticks granted, counted from tick 0 (`u64::MAX`: the other arm is gone, run to the end).
+    pub ticks: u64,
+}
+
+impl WireMessage for GrantMsg {
+    const KIND: u8 = 4;
+}
+
+/// What arrives on an arm's delayed input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Relayed {
+    /// A sample of the other arm.
+    Delivery(DeliveryMsg),
+    /// A lockstep grant.
+    Grant(GrantMsg),
+}
+
+/// Decode a frame on an arm's delayed input: a delivery or a grant.
+pub fn decode_relayed(bytes: &[u8]) -> Result<Relayed, DecodeError> {
+    match bytes.get(1) {
+        Some(&GrantMsg::KIND) => decode(bytes).map(Relayed::Grant),
+        _ => decode(bytes).map(Relayed::Delivery),
+    }
+}
+
+/// How the three programs keep time; all three must agree.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Wall-clock deadlines: the run takes its duration in real time.
+    #[default]
+    Real,
+    /// Virtual time: each arm runs a tick as soon as its inputs are known (the emulator's
+    /// grants); the run reproduces the offline sampled model exactly, as fast as it can go.
+    Lockstep,
+}
+
+impl ClockMode {
+    /// The name on the command line and in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockMode::Real => "real",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
 /// The channel emulator's start announcement: t = 0 is at `epoch_unix_ns`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StartMsg {
@@ -116,18 +245,47 @@ pub struct StartMsg {
     pub epoch_unix_ns: u64,
     /// SHA-256 of the resolved scenario the emulator runs: the arms refuse a different one.
     pub scenario_sha256: [u8; 32],
+    /// The emulator's clock mode: the arms refuse a different one.
+    pub clock: ClockMode,
 }
 
 impl WireMessage for StartMsg {
     const KIND: u8 = 2;
 }
 
+/// The channel emulator's receipt, on the start topic: the highest sequence number it has
+/// received from each arm. An arm that has sent its last state waits for this before it
+/// leaves, so its last samples are not lost in a queue when its session closes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReceivedMsg {
+    /// Session name.
+    pub session: String,
+    /// Highest sequence number received from the master, if any.
+    pub master: Option<u64>,
+    /// Highest sequence number received from the slave, if any.
+    pub slave: Option<u64>,
+}
+
+impl WireMessage for ReceivedMsg {
+    const KIND: u8 = 5;
+}
+
+/// Frame `body` as a message of `kind`: header, body, checksum. [`encode`] uses it; tests use
+/// it to build frames whose checksum is right but whose body is not.
+pub fn seal(kind: u8, body: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(2 + body.len() + CRC_BYTES);
+    out.extend_from_slice(&[WIRE_VERSION, kind]);
+    out.extend_from_slice(body);
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
 /// Encode a message.
 pub fn encode<M: WireMessage>(msg: &M) -> Vec<u8> {
-    let mut out = vec![WIRE_VERSION, M::KIND];
-    bincode::serde::encode_into_std_write(msg, &mut out, config())
+    let body = bincode::serde::encode_to_vec(msg, config())
         .expect("a wire message always fits the body limit");
-    out
+    seal(M::KIND, &body)
 }
 
 /// Decode and validate a message.
@@ -136,9 +294,17 @@ pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     if version != WIRE_VERSION {
         return Err(DecodeError::Version(version));
     }
-    let (&kind, body) = rest.split_first().ok_or(DecodeError::Kind(0, M::KIND))?;
+    let (&kind, rest) = rest.split_first().ok_or(DecodeError::Kind(0, M::KIND))?;
     if kind != M::KIND {
         return Err(DecodeError::Kind(kind, M::KIND));
+    }
+    if rest.len() < CRC_BYTES {
+        return Err(DecodeError::Malformed);
+    }
+    let (body, crc) = rest.split_at(rest.len() - CRC_BYTES);
+    let crc = u32::from_le_bytes(crc.try_into().map_err(|_| DecodeError::Malformed)?);
+    if crc32fast::hash(&bytes[..bytes.len() - CRC_BYTES]) != crc {
+        return Err(DecodeError::Checksum);
     }
     let (msg, used): (M, usize) =
         bincode::serde::decode_from_slice(body, config()).map_err(|_| DecodeError::Malformed)?;
@@ -165,10 +331,24 @@ mod tests {
         }
     }
 
+    fn body(m: &impl Serialize) -> Vec<u8> {
+        bincode::serde::encode_to_vec(m, config()).unwrap()
+    }
+
     #[test]
     fn round_trip() {
         let m = sample();
-        assert_eq!(decode::<StateMsg>(&encode(&m)), Ok(m));
+        assert_eq!(decode::<StateMsg>(&encode(&m)), Ok(m.clone()));
+        let d = DeliveryMsg {
+            state: m,
+            due_s: 0.5,
+        };
+        assert_eq!(decode_relayed(&encode(&d)), Ok(Relayed::Delivery(d)));
+        let g = GrantMsg {
+            session: "s1".into(),
+            ticks: 77,
+        };
+        assert_eq!(decode_relayed(&encode(&g)), Ok(Relayed::Grant(g)));
     }
 
     #[test]
@@ -181,11 +361,21 @@ mod tests {
         assert_eq!(decode::<StartMsg>(&good), Err(DecodeError::Kind(1, 2)));
         assert_eq!(
             decode::<StateMsg>(&good[..good.len() - 3]),
+            Err(DecodeError::Checksum)
+        );
+        assert_eq!(decode::<StateMsg>(&good[..6]), Err(DecodeError::Checksum));
+        assert_eq!(decode::<StateMsg>(&good[..3]), Err(DecodeError::Malformed));
+        let b = body(&sample());
+        assert_eq!(
+            decode::<StateMsg>(&seal(StateMsg::KIND, &b[..b.len() - 3])),
             Err(DecodeError::Malformed)
         );
-        let mut v = good.clone();
-        v.push(0);
-        assert_eq!(decode::<StateMsg>(&v), Err(DecodeError::TrailingBytes(1)));
+        let mut long = b.clone();
+        long.push(0);
+        assert_eq!(
+            decode::<StateMsg>(&seal(StateMsg::KIND, &long)),
+            Err(DecodeError::TrailingBytes(1))
+        );
         for bad in [f64::NAN, f64::INFINITY, 1e9] {
             let mut m = sample();
             m.x_m[1] = bad;
@@ -206,41 +396,74 @@ mod tests {
             decode::<StateMsg>(&encode(&m)),
             Err(DecodeError::BadValue("t_send_s"))
         );
+        // A delivery due before it was sent, or never.
+        for due_s in [0.0, f64::NAN] {
+            let d = DeliveryMsg {
+                state: sample(),
+                due_s,
+            };
+            assert_eq!(
+                decode::<DeliveryMsg>(&encode(&d)),
+                Err(DecodeError::BadValue("due_s"))
+            );
+        }
+    }
+
+    #[test]
+    fn a_sample_is_checked_against_its_session_and_tick() {
+        let m = sample();
+        assert_eq!(m.check("s1", 0.001, 1.0), Ok(()));
+        assert_eq!(m.check("s2", 0.001, 1.0), Err(SampleError::Session));
+        assert_eq!(m.check("s1", 0.002, 1.0), Err(SampleError::Time));
+        assert_eq!(m.check("s1", 0.001, 0.04), Err(SampleError::Time));
+    }
+
+    /// What an accepted state must satisfy, stated independently of `validate`.
+    fn in_range(m: &StateMsg) -> bool {
+        let ok = |v: &f64| v.is_finite() && v.abs() <= MAX_ABS_VALUE;
+        m.t_send_s.is_finite() && m.t_send_s >= 0.0 && m.x_m.iter().all(ok) && m.xd_m_s.iter().all(ok)
     }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(100_000))]
 
-        /// Whatever the bytes, decoding returns a value or an error, never a panic, and anything
-        /// it accepts is finite and in range.
+        /// Whatever the bytes, decoding returns a value or an error, never a panic.
         #[test]
         fn decoding_arbitrary_bytes_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..96)) {
-            if let Ok(m) = decode::<StateMsg>(&bytes) {
-                prop_assert!(m.validate().is_ok());
-            }
+            let _ = decode::<StateMsg>(&bytes);
             let _ = decode::<StartMsg>(&bytes);
+            let _ = decode_relayed(&bytes);
         }
 
-        /// The same with a valid header, so that the body decoder itself is exercised.
+        /// Arbitrary bodies behind a valid header and checksum exercise the body decoder: it
+        /// never panics, and whatever it accepts is finite and in range.
         #[test]
-        fn decoding_arbitrary_bodies_never_panics(body in proptest::collection::vec(any::<u8>(), 0..96)) {
-            let mut v = vec![WIRE_VERSION, StateMsg::KIND];
-            v.extend_from_slice(&body);
-            if let Ok(m) = decode::<StateMsg>(&v) {
-                prop_assert!(m.validate().is_ok());
+        fn accepted_bodies_are_in_range(body in proptest::collection::vec(any::<u8>(), 0..96)) {
+            if let Ok(m) = decode::<StateMsg>(&seal(StateMsg::KIND, &body)) {
+                prop_assert!(in_range(&m), "{m:?}");
+            }
+            if let Ok(d) = decode::<DeliveryMsg>(&seal(DeliveryMsg::KIND, &body)) {
+                prop_assert!(in_range(&d.state) && d.due_s.is_finite() && d.due_s >= d.state.t_send_s, "{d:?}");
             }
         }
 
-        /// Corrupting one byte of a valid message never yields a panic, and a message that
-        /// still decodes is a valid one.
+        /// Any valid message survives the round trip bit for bit.
         #[test]
-        fn flipping_a_byte_is_caught_or_harmless(i in 0usize..64, flip in 1u8..=255) {
-            let mut v = encode(&sample());
+        fn valid_messages_round_trip(seq in any::<u64>(), t in 0.0f64..1e6, x in -1e3f64..1e3, v in -1e3f64..1e3, lead in 0.0f64..10.0) {
+            let state = StateMsg { session: "s".into(), seq, t_send_s: t, send_unix_ns: seq, x_m: [x, -x], xd_m_s: [v, -v] };
+            let d = DeliveryMsg { state, due_s: t + lead };
+            prop_assert_eq!(decode::<DeliveryMsg>(&encode(&d)), Ok(d));
+        }
+
+        /// Flipping any one bit of a valid frame is always caught: a corrupted sample never
+        /// reaches an arm (CRC-32 detects every error burst of up to 32 bits).
+        #[test]
+        fn flipping_a_bit_is_always_caught(i in 0usize..400, bit in 0u8..8) {
+            let v = encode(&DeliveryMsg { state: sample(), due_s: 1.0 });
+            let mut w = v.clone();
             let i = i % v.len();
-            v[i] ^= flip;
-            if let Ok(m) = decode::<StateMsg>(&v) {
-                prop_assert!(m.validate().is_ok());
-            }
+            w[i] ^= 1 << bit;
+            prop_assert!(decode_relayed(&w).is_err());
         }
     }
 }

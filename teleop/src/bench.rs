@@ -4,6 +4,8 @@
 //!   `(Km, Bm)` sweep against 100 invocations of `teleop sim` (goal: at least 50 times faster).
 //! - `loop`: the arms' tick lateness at 1 kHz and 4 kHz, with the other two programs running,
 //!   for each sleep strategy (goal: p99 <= 1 ms at 1 kHz).
+//! - `lockstep`: how fast virtual time runs across the three processes, against the channel's
+//!   lookahead (goal: a 20 s paper run in at most 1 s).
 //! - `channel`: delay accuracy and CPU of one emulator under N synthetic 1 kHz streams (goals:
 //!   p50 <= 0.2 ms, p99 <= 1 ms at 2 streams; 100 streams with p99 <= 1 ms).
 //!
@@ -19,7 +21,7 @@ use net::clock::{Clock, SleepStrategy, SystemClock};
 use net::scenario_args::LoadedScenario;
 use net::session::{Keys, Mode, ZenohArgs};
 use net::stats::{spread, Spread};
-use net::wire::{decode, encode, StateMsg};
+use net::wire::{decode, encode, ClockMode, DeliveryMsg, StateMsg};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -50,6 +52,12 @@ pub enum Which {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// Lockstep speed against the lookahead (each case is a `teleop run --clock lockstep`).
+    Lockstep {
+        /// Repetitions per case.
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+    },
     /// Channel emulator accuracy and capacity.
     Channel {
         /// Stream counts to try, comma-separated.
@@ -75,6 +83,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Which::Loop { seconds } => {
             println!("{}", bench_loop(seconds)?);
         }
+        Which::Lockstep { runs } => {
+            println!("{}", bench_lockstep(runs)?);
+        }
         Which::Channel { streams, seconds } => {
             let counts = parse_counts(&streams)?;
             println!("{}", bench_channel(&counts, seconds)?);
@@ -86,6 +97,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             let _ = writeln!(md, "Machine: {}\n", machine());
             md += &bench_sim(50)?;
             md += &bench_loop(10.0)?;
+            md += &bench_lockstep(5)?;
             md += &bench_channel(&[2, 10, 50, 100], 5.0)?;
             md += ANALYSIS;
             std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
@@ -228,8 +240,27 @@ fn bench_sim(runs: usize) -> Result<String> {
     Ok(md)
 }
 
+/// How late a thread that sleeps 1 ms at a time wakes, with nothing of ours running: the
+/// machine's own stalls, us.
+fn idle_stalls(seconds: f64) -> Spread {
+    let clock = SystemClock::new(SleepStrategy::LowSlack);
+    clock.prepare_thread();
+    let start = clock.now_unix_ns();
+    let mut late = Vec::new();
+    let mut i = 1u64;
+    while clock.now_unix_ns() < start + (seconds * 1e9) as u64 {
+        let deadline = start + i * 1_000_000;
+        clock.sleep_until(deadline);
+        late.push(clock.now_unix_ns().saturating_sub(deadline) as f64 * 1e-3);
+        i += 1;
+    }
+    spread(&mut late)
+}
+
 fn bench_loop(seconds: f64) -> Result<String> {
     let mut md = String::from("## 2. Real-time arm loop\n\n");
+    let idle = idle_stalls(seconds);
+    let _ = writeln!(md, "Baseline, the machine alone: a thread sleeping to 1 ms deadlines with nothing of ours running wakes late by p50 {:.0} us, p99 {:.0} us, max {:.0} us over {seconds} s (the virtual CPUs stall now and then). This is what `--relay-lead-s` must cover for a real-time run to equal its offline twin.\n", idle.p50, idle.p99, idle.max);
     let _ = writeln!(md, "Goal: p99 tick lateness <= 1 ms at 1 kHz on this machine. Each case is a full `teleop run` of the paper scenario for {seconds} s (master, slave and channel emulator all running, all with the same strategy). Lateness is the wake-up time minus the deadline of each tick; CPU is the process's user + system time over its run.\n");
     let _ = writeln!(md, "| rate | strategy | master p50 / p99 / max lateness (us) | slave p50 / p99 / max (us) | late ticks (> 100 us) | CPU per arm (% of a core) | emulator CPU (%) | channel error p99 (us) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
@@ -255,6 +286,8 @@ fn bench_loop(seconds: f64) -> Result<String> {
             let s = run_cmd::run_to_dir(&loaded, &dir, &launch)?;
             let m = &s.timing.master;
             let sl = &s.timing.slave;
+            // Real-time runs always have their timing figures.
+            let f = |v: Option<f64>| v.unwrap_or(f64::NAN);
             let wall = seconds;
             let emu_cpu = s.channel.emulator_cpu_time_s / wall * 100.0;
             let name = clap::ValueEnum::to_possible_value(&strategy)
@@ -263,17 +296,95 @@ fn bench_loop(seconds: f64) -> Result<String> {
             let _ = writeln!(
                 md,
                 "| {rate} Hz | {name} | {:.1} / {:.0} / {:.0} | {:.1} / {:.0} / {:.0} | {} + {} of {} | {:.0} / {:.0} | {emu_cpu:.0} | {:.0} / {:.0} |",
-                m.lateness_p50_us, m.lateness_p99_us, m.lateness_max_us,
-                sl.lateness_p50_us, sl.lateness_p99_us, sl.lateness_max_us,
-                m.late_ticks, sl.late_ticks, m.ticks,
+                f(m.lateness_p50_us), f(m.lateness_p99_us), f(m.lateness_max_us),
+                f(sl.lateness_p50_us), f(sl.lateness_p99_us), f(sl.lateness_max_us),
+                m.late_ticks.unwrap_or(0), sl.late_ticks.unwrap_or(0), m.ticks,
                 m.cpu_time_s / wall * 100.0, sl.cpu_time_s / wall * 100.0,
-                s.channel.master_to_slave.error_p99_us, s.channel.slave_to_master.error_p99_us,
+                f(s.channel.master_to_slave.error_p99_us), f(s.channel.slave_to_master.error_p99_us),
             );
             let _ = std::fs::remove_dir_all(&dir);
         }
     }
     let _ = writeln!(md, "\nCommand: `teleop bench loop` (or one case: `teleop run --sleep plain --set run.dt_s=0.00025`). CPU includes Zenoh's own threads and, for the arms, the start-up wait.\n");
     Ok(md)
+}
+
+fn bench_lockstep(runs: usize) -> Result<String> {
+    let mut md = String::from("## 3. Lockstep: virtual time across the three processes\n\n");
+    let _ = writeln!(md, "Goal: a lockstep paper run (20 s simulated) in at most 1 s of wall time, 20 x real time. Each case is a full `teleop run --clock lockstep` ({runs} runs); the loop time is the arms' own first-to-last tick (the slower of the two), the total is the whole command (three processes started, Zenoh sessions opened, the run, the logs merged and compared with the offline run). The lookahead is the channel's lower delay bound: how far an arm may run ahead of what it has received.\n");
+    let _ = writeln!(md, "| delays | lookahead (ticks m->s / s->m) | loop wall time (s) | x real time | whole `teleop run` (s) | identical to offline |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let cases: [(&str, Vec<String>); 3] = [
+        ("the paper's, Tm = 0.3 + 0.2 sin t, Ts = 1.1 + 0.2 sin t", vec![]),
+        (
+            "10 ms constant both ways",
+            vec![
+                "delay.master_to_slave={kind=\"constant\", delay_s=0.01}".into(),
+                "delay.slave_to_master={kind=\"constant\", delay_s=0.01}".into(),
+            ],
+        ),
+        (
+            "zero (a barrier per tick)",
+            vec![
+                "delay.master_to_slave={kind=\"constant\", delay_s=0.0}".into(),
+                "delay.slave_to_master={kind=\"constant\", delay_s=0.0}".into(),
+            ],
+        ),
+    ];
+    for (name, sets) in cases {
+        let sc = Scenario::from_toml_str(PAPER_TOML, &sets)?;
+        let look = |from| {
+            channel_emulator::relay::lookahead_ticks(&common::channel::ChannelModel::new(&sc, from), sc.dt_s)
+        };
+        let (lm, ls) = (look(common::Side::Master), look(common::Side::Slave));
+        let loaded = LoadedScenario::new(sc, "bench".into());
+        let (mut loop_s, mut total_s) = (Vec::new(), Vec::new());
+        let mut identical = true;
+        for _ in 0..runs {
+            let dir = std::env::temp_dir().join(format!("teleop-bench-lockstep-{}", std::process::id()));
+            let launch = run_cmd::Launch {
+                clock: ClockMode::Lockstep,
+                ..run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session())
+            };
+            let started = Instant::now();
+            let s = run_cmd::run_to_dir(&loaded, &dir, &launch)?;
+            total_s.push(started.elapsed().as_secs_f64());
+            loop_s.push(s.timing.master.loop_wall_s.max(s.timing.slave.loop_wall_s));
+            let same = s.offline_comparison.identical && s.offline_comparison.channel_identical;
+            if !same {
+                eprintln!(
+                    "lockstep bench, {name}: {} rows and {} sample fates differ from the offline run; first: {:?}",
+                    s.offline_comparison.rows_differing,
+                    s.offline_comparison.channel_differing,
+                    s.offline_comparison.first_channel_difference
+                );
+            }
+            identical &= same;
+            if same {
+                let _ = std::fs::remove_dir_all(&dir);
+            } else {
+                eprintln!("  kept {}", dir.display());
+            }
+        }
+        let l = med_range(&mut loop_s);
+        let t = med_range(&mut total_s);
+        let _ = writeln!(
+            md,
+            "| {name} | {lm} / {ls} | {:.3} [{:.3}, {:.3}] | {:.0} | {:.2} [{:.2}, {:.2}] | {} |",
+            l.0, l.1, l.2,
+            loaded.scenario.duration_s / l.0,
+            t.0, t.1, t.2,
+            if identical { "yes, every run" } else { "NO" }
+        );
+    }
+    let _ = writeln!(md, "\nCommand: `teleop bench lockstep`.\n");
+    Ok(md)
+}
+
+/// Median and range of `v`.
+fn med_range(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
 }
 
 /// One load case: `n` synthetic 1 kHz streams through a channel-emulator child process.
@@ -343,9 +454,9 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
                 .declare_subscriber(format!("{}/*/state/delayed", keys.root()))
                 .callback(move |sample| {
                     let now = clock.now_unix_ns();
-                    if let Ok(m) = decode::<StateMsg>(&sample.payload().to_bytes()) {
+                    if let Ok(m) = decode::<DeliveryMsg>(&sample.payload().to_bytes()) {
                         let epoch = *epoch_cell.lock().expect("epoch");
-                        let due = epoch as f64 + (m.t_send_s + 0.1) * 1e9;
+                        let due = epoch as f64 + m.due_s * 1e9 - net::node::DEFAULT_RELAY_LEAD_S * 1e9;
                         errors
                             .lock()
                             .expect("errors")
@@ -380,6 +491,7 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
             &session,
             common::Side::Master,
             loaded.fingerprint_bytes(),
+            ClockMode::Real,
             Duration::from_secs(20),
             &stop,
         )?;
@@ -419,13 +531,14 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     let status = emu.wait()?;
     let mut r = result?;
     let rep: channel_emulator::ChannelReport =
-        net::arm_node::read_report(&dir.join("channel.json"))
+        net::files::read_json(&dir.join("channel.json"))
             .with_context(|| format!("the channel emulator wrote no report ({status})"))?;
     r.completed = status.success() && rep.completed;
     r.pending = rep.master_to_slave.pending_at_end + rep.slave_to_master.pending_at_end;
     // Both directions together: take the worse of the two.
     let (a, b) = (rep.master_to_slave.error_us, rep.slave_to_master.error_us);
     r.emulator = Spread {
+        p01: a.p01.min(b.p01),
         p50: a.p50.max(b.p50),
         p99: a.p99.max(b.p99),
         max: a.max.max(b.max),
@@ -437,7 +550,7 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
 }
 
 fn bench_channel(counts: &[usize], seconds: f64) -> Result<String> {
-    let mut md = String::from("## 3. Channel emulator: accuracy and capacity\n\n");
+    let mut md = String::from("## 4. Channel emulator: accuracy and capacity\n\n");
     let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread) publishes N synthetic 1 kHz streams through one emulator process with a 100 ms delay and receives them back; the emulator's error is its publication time minus the due time, the end-to-end error is the generator's arrival time minus the due time. {seconds} s per case.\n");
     let _ = writeln!(md, "| streams | samples/s in | emulator error p50 / p99 / max (us) | end-to-end p50 / p99 / max (us) | delivered | emulator CPU (% of a core) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");

@@ -85,15 +85,6 @@ pub struct SimSummary {
     pub provenance: Provenance,
 }
 
-/// Write `value` as pretty JSON to `path` atomically.
-pub fn write_json_atomic(path: &Path, value: &impl Serialize) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(&tmp, text + "\n").with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
-}
-
 /// Create the run folder (and its parents) and write the resolved scenario into it.
 pub fn prepare_dir(dir: &Path, loaded: &LoadedScenario) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -102,8 +93,7 @@ pub fn prepare_dir(dir: &Path, loaded: &LoadedScenario) -> Result<()> {
     if old.exists() {
         std::fs::remove_file(&old).with_context(|| format!("removing {}", old.display()))?;
     }
-    std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)
-        .with_context(|| format!("writing {}", dir.join("scenario.toml").display()))?;
+    net::files::write_atomic(&dir.join("scenario.toml"), loaded.resolved_toml.as_bytes())?;
     Ok(())
 }
 

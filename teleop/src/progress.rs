@@ -61,18 +61,20 @@ impl Progress {
             let sub = z
                 .declare_subscriber(key)
                 .callback(move |sample| {
+                    let Ok(mut l) = live.lock() else { return };
+                    if which == 2 {
+                        l.last_delayed = Some(Instant::now());
+                        return;
+                    }
                     let Ok(m) = decode::<StateMsg>(&sample.payload().to_bytes()) else {
                         return;
                     };
-                    let Ok(mut l) = live.lock() else { return };
                     let x = Vec2::new(m.x_m[0], m.x_m[1]);
-                    match which {
-                        0 => {
-                            l.x_m = Some(x);
-                            l.t_s = m.t_send_s;
-                        }
-                        1 => l.x_s = Some(x),
-                        _ => l.last_delayed = Some(Instant::now()),
+                    if which == 0 {
+                        l.x_m = Some(x);
+                        l.t_s = m.t_send_s;
+                    } else {
+                        l.x_s = Some(x);
                     }
                 })
                 .wait()

@@ -6,6 +6,7 @@
 use crate::trajectory;
 use anyhow::{Context, Result};
 use common::scenario::{GravityMode, Scenario};
+use common::channel::ChannelRecord;
 use common::sim::TrajectoryRow;
 use net::exit::BadInput;
 use plotters::coord::Shift;
@@ -423,31 +424,21 @@ pub fn figures(d: &RunData) -> Result<Vec<Figure>> {
     ];
     let channel_csv = d.dir.join("channel.csv");
     let mut errors_us: Vec<f64> = Vec::new();
-    if d.kind == "run" && channel_csv.exists() {
-        let epoch = read_epoch(&d.dir)?;
+    if channel_csv.exists() {
         let records = read_channel(&channel_csv)?;
         for (dir, color) in [("master_to_slave", GREEN), ("slave_to_master", ORANGE)] {
             let pts: Vec<(f64, f64)> = records
                 .iter()
-                .filter(|c| c.direction == dir && c.dropped == 0)
+                .filter(|c| c.direction == dir)
+                .filter_map(|c| c.due_s.map(|due| (c.t_send_s, due - c.t_send_s)))
                 .step_by(10)
-                .map(|c| {
-                    (
-                        c.t_send_s,
-                        (c.published_unix_ns as f64 - epoch as f64) * 1e-9 - c.t_send_s,
-                    )
-                })
                 .collect();
             delay_series.push(with_kind(
-                line(&format!("{dir}: measured (every 10th sample)"), color, pts),
+                line(&format!("{dir}: applied (every 10th sample)"), color, pts),
                 Kind::Points,
             ));
         }
-        errors_us = records
-            .iter()
-            .filter(|c| c.dropped == 0)
-            .map(|c| c.error_us)
-            .collect();
+        errors_us = records.iter().filter_map(|c| c.error_us).collect();
     }
     figs.push(Figure {
         name: "delays".into(),
@@ -527,7 +518,7 @@ pub fn figures(d: &RunData) -> Result<Vec<Figure>> {
         let mut s = Vec::new();
         for (side, color) in [("master", BLUE), ("slave", RED)] {
             let path = d.dir.join(format!("{side}.csv"));
-            if let Ok(rows) = net::arm_node::read_rows(&path) {
+            if let Ok(rows) = net::files::read_csv::<net::arm_node::ArmRow>(&path) {
                 s.push(line(
                     &format!("{side}"),
                     color,
@@ -592,39 +583,8 @@ fn histogram_figure(d: &RunData, errors_us: &[f64]) -> Figure {
     }
 }
 
-#[derive(serde::Deserialize)]
-struct ChannelRow {
-    direction: String,
-    #[allow(dead_code)]
-    seq: u64,
-    t_send_s: f64,
-    #[allow(dead_code)]
-    nominal_delay_s: f64,
-    #[allow(dead_code)]
-    due_unix_ns: u64,
-    published_unix_ns: u64,
-    error_us: f64,
-    dropped: u8,
-}
-
-fn read_channel(path: &Path) -> Result<Vec<ChannelRow>> {
-    let mut r =
-        csv::Reader::from_path(path).map_err(|e| bad(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .enumerate()
-        .map(|(i, row)| row.map_err(|e| bad(format!("{}: row {}: {e}", path.display(), i + 2))))
-        .collect()
-}
-
-fn read_epoch(dir: &Path) -> Result<u64> {
-    let v: serde_json::Value =
-        net::arm_node::read_report(&dir.join("channel.json")).map_err(|e| bad(format!("{e:#}")))?;
-    v["epoch_unix_ns"].as_u64().ok_or_else(|| {
-        bad(format!(
-            "{}: no epoch_unix_ns",
-            dir.join("channel.json").display()
-        ))
-    })
+fn read_channel(path: &Path) -> Result<Vec<ChannelRecord>> {
+    net::files::read_csv(path).map_err(|e| bad(format!("{e:#}")))
 }
 
 /// Render every figure of the run folder `dir` into `dir/plots/`.

@@ -11,12 +11,13 @@ use channel_emulator::ChannelReport;
 use common::metrics::{max_deviation_m, RunMetrics};
 use common::scenario::Scenario;
 use common::sim::{metrics_from_rows, simulate, DelayModel, TrajectoryRow};
-use common::Vec2;
-use net::arm_node::{read_report, read_rows, ArmReport, ArmRow};
+use common::channel::ChannelRecord;
+use net::arm_node::{ArmReport, ArmRow};
+use net::files::{read_csv, read_json};
 use net::clock::SleepStrategy;
+use net::wire::ClockMode;
 use net::node::StopFlag;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
-use net::stats::Spread;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -49,6 +50,15 @@ pub struct RunArgs {
     /// certificates `teleop certs DIR` made (each program presents its own).
     #[arg(long, value_name = "DIR")]
     pub tls: Option<PathBuf>,
+    /// `real`: the run takes its duration in wall-clock time. `lockstep`: the three programs
+    /// run in virtual time, as fast as they can, and reproduce `teleop sim --delay-model
+    /// sampled` bit for bit.
+    #[arg(long, value_enum, default_value_t = ClockMode::Real)]
+    pub clock: ClockMode,
+    /// Real time: how long before its due instant the emulator relays a sample, s (see the
+    /// channel emulator's `--relay-lead-s`).
+    #[arg(long, default_value_t = net::node::DEFAULT_RELAY_LEAD_S)]
+    pub relay_lead_s: f64,
 }
 
 /// The three roles, in start order.
@@ -105,6 +115,10 @@ pub struct Launch {
     pub port: Option<u16>,
     /// Certificate folder of the secure mode (`None`: plain TCP).
     pub tls: Option<PathBuf>,
+    /// Real time or lockstep.
+    pub clock: ClockMode,
+    /// How long before its due instant the emulator relays a sample (real time), s.
+    pub relay_lead_s: f64,
     /// How long the survivors get to notice a dead program before they are stopped too, s:
     /// the samples it sent last are still in flight for up to the delay bound.
     pub grace_s: f64,
@@ -120,6 +134,8 @@ impl Launch {
             sleep: SleepStrategy::default(),
             port: None,
             tls: None,
+            clock: ClockMode::Real,
+            relay_lead_s: net::node::DEFAULT_RELAY_LEAD_S,
             grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
         }
     }
@@ -164,6 +180,10 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
                     .expect("named")
                     .get_name(),
             )
+            .arg("--clock")
+            .arg(launch.clock.name())
+            .arg("--relay-lead-s")
+            .arg(launch.relay_lead_s.to_string())
             .arg(if role == "channel-emulator" {
                 "--listen"
             } else {
@@ -187,6 +207,10 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
     let progress =
         crate::progress::Progress::start(&endpoint, launch.tls.as_deref(), session, duration_s);
     let mut done = [false; 3];
+    // Once one program has finished, the others must follow within the grace period plus a
+    // margin (a stopped process would otherwise hold the run forever).
+    let mut first_done: Option<Instant> = None;
+    let linger = Duration::from_secs_f64(launch.grace_s + 5.0);
     loop {
         if let Some(p) = &progress {
             p.tick(duration_s);
@@ -217,6 +241,23 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
         if done.iter().all(|d| *d) {
             return Ok(());
         }
+        if done.iter().any(|d| *d) {
+            let since = *first_done.get_or_insert_with(Instant::now);
+            if since.elapsed() > linger {
+                let stuck: Vec<&str> = children
+                    .iter()
+                    .zip(done)
+                    .filter(|(_, d)| !d)
+                    .map(|(r, _)| r.role)
+                    .collect();
+                terminate(&mut children);
+                bail!(
+                    "the {} process did not finish within {:.1} s of the others (stopped or hung); stopped it",
+                    stuck.join(" and "),
+                    linger.as_secs_f64()
+                );
+            }
+        }
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -226,40 +267,52 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
 pub struct DirectionSummary {
     /// Samples the emulator received.
     pub samples: u64,
-    /// Samples it dropped on purpose.
-    pub dropped: u64,
-    /// Emulator's own view: publication minus due time, us.
-    pub error_p50_us: f64,
-    /// p99 of the same.
-    pub error_p99_us: f64,
-    /// Largest.
-    pub error_max_us: f64,
-    /// Receiver's view: arrival minus `t_send + T(t_send)`, us.
-    pub e2e_error_p50_us: f64,
-    /// p99 of the same.
-    pub e2e_error_p99_us: f64,
-    /// Largest.
-    pub e2e_error_max_us: f64,
-    /// Samples the receiving arm accepted and held.
+    /// Samples delivered within the run (the model's fate `delivered`).
+    pub delivered: u64,
+    /// Samples lost at random.
+    pub lost_random: u64,
+    /// Samples lost to a scheduled outage.
+    pub lost_outage: u64,
+    /// Samples due after the end of the run.
+    pub in_flight: u64,
+    /// Samples the receiving arm accepted.
     pub received: u64,
-    /// Samples due within the run (`t_send + T(t_send) <= duration`), which a lossless
-    /// channel must deliver.
-    pub due_within_run: u64,
+    /// Of those, samples that arrived after the tick that should have used them (used one
+    /// tick or more late: the one way a real-time run departs from its offline twin).
+    pub late: u64,
+    /// How late the latest of them was, us.
+    pub late_max_us: f64,
+    /// Emulator's own view: publication minus scheduled time, us (real time; null in lockstep).
+    pub error_p50_us: Option<f64>,
+    /// p99 of the same.
+    pub error_p99_us: Option<f64>,
+    /// Largest.
+    pub error_max_us: Option<f64>,
+    /// Receiver's view: how long before its due instant a sample arrived, us (the emulator's
+    /// lead minus the hop; real time; null in lockstep).
+    pub arrival_lead_p50_us: Option<f64>,
+    /// The 1 % of samples that arrived closest to their due instant arrived at least this
+    /// long before it, us.
+    pub arrival_lead_p01_us: Option<f64>,
 }
 
-/// Timing of one arm in `summary.json`.
+/// Timing of one arm in `summary.json` (the lateness figures are null in lockstep: virtual
+/// ticks are never late).
 #[derive(Debug, Clone, Serialize)]
 pub struct TimingSummary {
     /// Steps taken.
     pub ticks: u64,
     /// Ticks later than 100 us.
-    pub late_ticks: u64,
+    pub late_ticks: Option<u64>,
     /// Median lateness, us.
-    pub lateness_p50_us: f64,
+    pub lateness_p50_us: Option<f64>,
     /// p99 lateness, us.
-    pub lateness_p99_us: f64,
+    pub lateness_p99_us: Option<f64>,
     /// Largest lateness, us.
-    pub lateness_max_us: f64,
+    pub lateness_max_us: Option<f64>,
+    /// Wall-clock time of the arm's loop, first tick to last, s (lockstep: how fast virtual
+    /// time ran).
+    pub loop_wall_s: f64,
     /// CPU time of the arm's process, s.
     pub cpu_time_s: f64,
     /// States the arm could not hand to its sender (queue full: the link was cut).
@@ -269,13 +322,15 @@ pub struct TimingSummary {
 impl TimingSummary {
     fn of(r: &ArmReport) -> Self {
         let t = r.timing;
+        let real = r.clock == ClockMode::Real;
         TimingSummary {
+            loop_wall_s: r.loop_wall_s,
             cpu_time_s: r.cpu_time_s,
             ticks: t.ticks,
-            late_ticks: t.late_ticks,
-            lateness_p50_us: t.lateness_us.p50,
-            lateness_p99_us: t.lateness_us.p99,
-            lateness_max_us: t.lateness_us.max,
+            late_ticks: real.then_some(t.late_ticks),
+            lateness_p50_us: real.then_some(t.lateness_us.p50),
+            lateness_p99_us: real.then_some(t.lateness_us.p99),
+            lateness_max_us: real.then_some(t.lateness_us.max),
             send_overflow: r.send_overflow,
         }
     }
@@ -299,13 +354,29 @@ pub struct ChannelSummary {
     pub slave_to_master: DirectionSummary,
     /// Payloads the emulator refused, by reason.
     pub rejected: std::collections::BTreeMap<String, u64>,
+    /// How far ahead of its due instant the emulator relayed each sample (real time), us.
+    pub lead_us: f64,
+    /// Lockstep grants the emulator sent.
+    pub grants: u64,
     /// CPU time of the emulator, s.
     pub emulator_cpu_time_s: f64,
 }
 
-/// `offline_comparison` of `summary.json`.
+/// `offline_comparison` of `summary.json`: the run against `teleop sim --delay-model sampled`
+/// of the same scenario.
 #[derive(Debug, Clone, Serialize)]
 pub struct OfflineComparison {
+    /// Every logged row equals the offline one, bit for bit.
+    pub identical: bool,
+    /// Logged rows that differ in any column.
+    pub rows_differing: u64,
+    /// Every sample's fate and due time (the model's columns of `channel.csv`) equals the
+    /// offline model's.
+    pub channel_identical: bool,
+    /// Samples whose model columns differ (or that only one side has).
+    pub channel_differing: u64,
+    /// The first sample that differs, run and offline, if any.
+    pub first_channel_difference: Option<String>,
     /// Largest distance between the distributed and the offline positions (either arm) at a
     /// logged step, m.
     pub max_deviation_m: f64,
@@ -322,6 +393,10 @@ pub struct RunSummary {
     /// completion.
     #[serde(flatten)]
     pub head: output::SummaryHead,
+    /// `real` or `lockstep`.
+    pub clock: ClockMode,
+    /// The step, s.
+    pub dt_s: f64,
     /// The figures.
     #[serde(flatten)]
     pub metrics: RunMetrics,
@@ -363,56 +438,65 @@ pub fn merge(sc: &Scenario, master: &[ArmRow], slave: &[ArmRow]) -> Result<Vec<T
                     s.step
                 );
             }
-            let t = m.t_s;
-            Ok(TrajectoryRow {
-                t_s: t,
-                x_m: Vec2::new(m.x1_m, m.x2_m),
-                x_s: Vec2::new(s.x1_m, s.x2_m),
-                v_m: Vec2::new(m.v1_m_s, m.v2_m_s),
-                v_s: Vec2::new(s.v1_m_s, s.v2_m_s),
-                a_hat_m: Vec2::new(m.ahat1, m.ahat2),
-                a_hat_s: Vec2::new(s.ahat1, s.ahat2),
-                tm_s: sc.tm.delay_s(t),
-                ts_s: sc.ts.delay_s(t),
-                f_h: Vec2::new(m.fh1_n, m.fh2_n),
-                x_s_at_master: Vec2::new(m.remote_x1_m, m.remote_x2_m),
-                x_m_at_slave: Vec2::new(s.remote_x1_m, s.remote_x2_m),
-                tau_m: Vec2::new(m.tau1_nm, m.tau2_nm),
-                tau_s: Vec2::new(s.tau1_nm, s.tau2_nm),
-            })
+            Ok(TrajectoryRow::from_sides(sc, &m.side_row(), &s.side_row()))
         })
         .collect()
-}
-
-/// Samples of a sender due within the run under the sampled model.
-fn due_within_run(sc: &Scenario, from: common::Side) -> u64 {
-    let d = sc.delay_from(from);
-    (0..=sc.steps)
-        .filter(|&i| {
-            let t = sc.t_s(i);
-            t + d.delay_s(t) <= sc.duration_s + common::sim::DELIVERY_EPS_S
-        })
-        .count() as u64
 }
 
 fn direction(
     emu: &channel_emulator::DirectionReport,
     receiver: &ArmReport,
-    due: u64,
+    real: bool,
 ) -> DirectionSummary {
-    let e: Spread = receiver.inbox.e2e_error_us;
+    let lead = receiver.inbox.arrival_lead_us;
     DirectionSummary {
         samples: emu.samples,
-        dropped: emu.dropped,
-        error_p50_us: emu.error_us.p50,
-        error_p99_us: emu.error_us.p99,
-        error_max_us: emu.error_us.max,
-        e2e_error_p50_us: e.p50,
-        e2e_error_p99_us: e.p99,
-        e2e_error_max_us: e.max,
+        delivered: emu.delivered,
+        lost_random: emu.lost_random,
+        lost_outage: emu.lost_outage,
+        in_flight: emu.in_flight,
         received: receiver.inbox.accepted,
-        due_within_run: due,
+        late: receiver.inbox.late,
+        late_max_us: receiver.inbox.late_max_us,
+        error_p50_us: real.then_some(emu.error_us.p50),
+        error_p99_us: real.then_some(emu.error_us.p99),
+        error_max_us: real.then_some(emu.error_us.max),
+        arrival_lead_p50_us: real.then_some(lead.p50),
+        arrival_lead_p01_us: real.then_some(lead.p01),
     }
+}
+
+/// How many samples differ in the model's columns between a run's records and the offline
+/// model's (a sample only one of them has counts too), and the first that does.
+fn channel_differences(
+    run: &[ChannelRecord],
+    offline: &[ChannelRecord],
+) -> (u64, Option<String>) {
+    use std::collections::BTreeMap;
+    let by_key = |v: &[ChannelRecord]| -> BTreeMap<(String, u64), ChannelRecord> {
+        v.iter().map(|r| ((r.direction.clone(), r.seq), r.clone())).collect()
+    };
+    let (a, b) = (by_key(run), by_key(offline));
+    let mut n = 0;
+    let mut first = None;
+    for key in a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))) {
+        let (x, y) = (a.get(key), b.get(key));
+        if x.map(|r| r.model_part()) != y.map(|r| r.model_part()) {
+            n += 1;
+            first.get_or_insert_with(|| format!("{key:?}: run {x:?}, offline {y:?}"));
+        }
+    }
+    (n, first)
+}
+
+/// Rows that differ in any column, bit for bit (a missing row counts as differing).
+fn rows_differing(a: &[TrajectoryRow], b: &[TrajectoryRow]) -> u64 {
+    let bits = |r: &TrajectoryRow| crate::trajectory::fields(r).map(f64::to_bits);
+    a.len().abs_diff(b.len()) as u64
+        + a.iter()
+            .zip(b)
+            .filter(|(x, y)| bits(x) != bits(y))
+            .count() as u64
 }
 
 /// Build the summary of a finished distributed run in `dir`.
@@ -423,11 +507,12 @@ pub fn summarize(
     wall_time_s: Option<f64>,
 ) -> Result<(RunSummary, Vec<TrajectoryRow>)> {
     let sc = &loaded.scenario;
-    let m_rows = read_rows(&dir.join("master.csv"))?;
-    let s_rows = read_rows(&dir.join("slave.csv"))?;
-    let m_rep: ArmReport = read_report(&dir.join("master.json"))?;
-    let s_rep: ArmReport = read_report(&dir.join("slave.json"))?;
-    let c_rep: ChannelReport = read_report(&dir.join("channel.json"))?;
+    let m_rows: Vec<ArmRow> = read_csv(&dir.join("master.csv"))?;
+    let s_rows: Vec<ArmRow> = read_csv(&dir.join("slave.csv"))?;
+    let m_rep: ArmReport = read_json(&dir.join("master.json"))?;
+    let s_rep: ArmReport = read_json(&dir.join("slave.json"))?;
+    let c_rep: ChannelReport = read_json(&dir.join("channel.json"))?;
+    let channel: Vec<ChannelRecord> = read_csv(&dir.join("channel.csv"))?;
     let rows = merge(sc, &m_rows, &s_rows)?;
     let metrics = metrics_from_rows(sc, &rows);
     let offline = simulate(sc, DelayModel::Sampled).context("the offline comparison run")?;
@@ -435,26 +520,26 @@ pub fn summarize(
         rows.iter().map(|r| (r.x_m, r.x_s)),
         offline.rows.iter().map(|r| (r.x_m, r.x_s)),
     );
+    let (channel_differing, first_channel_difference) =
+        channel_differences(&channel, &offline.channel);
+    let differing = rows_differing(&rows, &offline.rows);
     let completed = m_rep.completed && s_rep.completed && c_rep.completed;
+    let real = c_rep.clock == ClockMode::Real;
     let summary = RunSummary {
         head: output::SummaryHead::of(sc, "run", DelayModel::Sampled, completed),
+        clock: c_rep.clock,
+        dt_s: sc.dt_s,
         metrics,
         timing: TimingPair {
             master: TimingSummary::of(&m_rep),
             slave: TimingSummary::of(&s_rep),
         },
         channel: ChannelSummary {
-            master_to_slave: direction(
-                &c_rep.master_to_slave,
-                &s_rep,
-                due_within_run(sc, common::Side::Master),
-            ),
-            slave_to_master: direction(
-                &c_rep.slave_to_master,
-                &m_rep,
-                due_within_run(sc, common::Side::Slave),
-            ),
+            master_to_slave: direction(&c_rep.master_to_slave, &s_rep, real),
+            slave_to_master: direction(&c_rep.slave_to_master, &m_rep, real),
             rejected: c_rep.rejected.clone(),
+            lead_us: c_rep.lead_us,
+            grants: c_rep.grants,
             emulator_cpu_time_s: c_rep.cpu_time_s,
         },
         faults: common::metrics::Faults {
@@ -464,6 +549,11 @@ pub fn summarize(
             slave_saturated_ticks: s_rep.saturated_ticks,
         },
         offline_comparison: OfflineComparison {
+            identical: differing == 0,
+            rows_differing: differing,
+            channel_identical: channel_differing == 0,
+            channel_differing,
+            first_channel_difference,
             max_deviation_m: max_dev,
             rms_error_ratio: metrics.tracking.rms_m / offline.metrics.tracking.rms_m,
             offline_rms_m: offline.metrics.tracking.rms_m,
@@ -498,6 +588,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         sleep: args.sleep,
         port: args.port,
         tls: args.tls.clone(),
+        clock: args.clock,
+        relay_lead_s: args.relay_lead_s,
         ..Launch::new(sc, session)
     };
     let summary = run_to_dir(&loaded, &dir, &launch)?;
@@ -511,9 +603,10 @@ pub fn run(args: RunArgs) -> Result<()> {
 
 fn print_run_summary(s: &RunSummary) {
     println!(
-        "{} (slave gravity {}, distributed over Zenoh{}){}",
+        "{} (slave gravity {}, distributed over Zenoh, {} clock{}){}",
         s.head.scenario,
         s.head.slave_gravity,
+        s.clock.name(),
         if s.secure {
             ", secure: mutual TLS over QUIC"
         } else {
@@ -524,14 +617,24 @@ fn print_run_summary(s: &RunSummary) {
     );
     output::print_metrics(&s.metrics);
     output::print_faults(&s.faults);
+    let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} us"));
     for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
+        let lateness = match t.late_ticks {
+            Some(late) => format!(
+                "{late} late (> 100 us); lateness p50 {}  p99 {}  max {}",
+                us(t.lateness_p50_us),
+                us(t.lateness_p99_us),
+                us(t.lateness_max_us)
+            ),
+            None => format!(
+                "virtual time: {:.2} s of wall time, {:.0} x real time",
+                t.loop_wall_s,
+                t.ticks as f64 * s.dt_s / t.loop_wall_s.max(1e-9)
+            ),
+        };
         println!(
-            "  {name:<6} loop: {} ticks, {} late (> 100 us); lateness p50 {:.1} us  p99 {:.1} us  max {:.1} us{}",
+            "  {name:<6} loop: {} ticks, {lateness}{}",
             t.ticks,
-            t.late_ticks,
-            t.lateness_p50_us,
-            t.lateness_p99_us,
-            t.lateness_max_us,
             if t.send_overflow > 0 {
                 format!("; {} states dropped at a full sender queue", t.send_overflow)
             } else {
@@ -543,16 +646,44 @@ fn print_run_summary(s: &RunSummary) {
         ("Tm master->slave", &s.channel.master_to_slave),
         ("Ts slave->master", &s.channel.slave_to_master),
     ] {
+        let timing = match d.error_p50_us {
+            Some(_) => format!(
+                "; emulator error p50 {} p99 {}; arrived before due p50 {}, 1st percentile {}",
+                us(d.error_p50_us),
+                us(d.error_p99_us),
+                us(d.arrival_lead_p50_us),
+                us(d.arrival_lead_p01_us)
+            ),
+            None => String::new(),
+        };
         println!(
-            "  {name}: {} samples, {} dropped; emulator error p50 {:.1} us p99 {:.1} us; end-to-end p50 {:.1} us p99 {:.1} us max {:.1} us",
-            d.samples, d.dropped, d.error_p50_us, d.error_p99_us, d.e2e_error_p50_us, d.e2e_error_p99_us, d.e2e_error_max_us
+            "  {name}: {} samples, {} delivered, {} lost ({} at random, {} to outages), {} in flight at the end; {} late{}{timing}",
+            d.samples,
+            d.delivered,
+            d.lost_random + d.lost_outage,
+            d.lost_random,
+            d.lost_outage,
+            d.in_flight,
+            d.late,
+            if d.late > 0 {
+                format!(" (by up to {:.1} us)", d.late_max_us)
+            } else {
+                String::new()
+            }
         );
     }
-    println!(
-        "  against the offline sampled-delay run: max deviation {:.3} mm, RMS error ratio {:.4}",
-        s.offline_comparison.max_deviation_m * 1e3,
-        s.offline_comparison.rms_error_ratio
-    );
+    let c = &s.offline_comparison;
+    if c.identical && c.channel_identical {
+        println!("  against the offline sampled-delay run: identical (every row bit for bit, every sample's fate)");
+    } else {
+        println!(
+            "  against the offline sampled-delay run: max deviation {:.3} mm, RMS error ratio {:.4}; {} rows and {} sample fates differ",
+            c.max_deviation_m * 1e3,
+            c.rms_error_ratio,
+            c.rows_differing,
+            c.channel_differing
+        );
+    }
 }
 
 /// Run `loaded` through the three processes and write the run folder `dir` (no figures).
@@ -571,7 +702,7 @@ pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Resul
     let wall_time_s = started.elapsed().as_secs_f64();
     let (summary, rows) = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
     trajectory::write(&dir.join("trajectory.csv"), &rows)?;
-    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    net::files::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }
 
@@ -602,7 +733,7 @@ fn write_incomplete_summary(
 ) -> Result<()> {
     let mut reports = std::collections::BTreeMap::new();
     for name in ["master", "slave", "channel"] {
-        let v = read_report::<serde_json::Value>(&dir.join(format!("{name}.json"))).unwrap_or_else(
+        let v = read_json::<serde_json::Value>(&dir.join(format!("{name}.json"))).unwrap_or_else(
             |_| serde_json::Value::String("no report: the process did not write one".into()),
         );
         reports.insert(name.to_string(), v);
@@ -616,7 +747,7 @@ fn write_incomplete_summary(
         reports,
         provenance: Provenance::of(loaded),
     };
-    output::write_json_atomic(&dir.join("summary.json"), &s)
+    net::files::write_json(&dir.join("summary.json"), &s)
 }
 
 /// A fresh session name: process id and milliseconds.
@@ -659,10 +790,10 @@ pub fn collect(args: CollectArgs) -> Result<()> {
         set: Vec::new(),
     }
     .load()?;
-    let channel: ChannelReport = read_report(&dir.join("channel.json"))?;
+    let channel: ChannelReport = read_json(&dir.join("channel.json"))?;
     let (summary, rows) = summarize(dir, &loaded, &channel.session, None)?;
     trajectory::write(&dir.join("trajectory.csv"), &rows)?;
-    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    net::files::write_json(&dir.join("summary.json"), &summary)?;
     print_run_summary(&summary);
     if !args.no_plots {
         crate::report::render(dir)?;

@@ -2,7 +2,7 @@
 
 use crate::output::{self, Provenance, SimSummary};
 use crate::trajectory;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use common::sim::{simulate, DelayModel};
 use net::exit::BadInput;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
@@ -95,6 +95,15 @@ pub fn simulate_to_dir(
     let wall_time_s = started.elapsed().as_secs_f64();
     output::prepare_dir(dir, loaded)?;
     trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
+    // The sampled model decides every sample's fate as the channel emulator does: the same
+    // `channel.csv` model columns as a distributed run of the scenario.
+    let channel_csv = dir.join("channel.csv");
+    if model == DelayModel::Sampled {
+        net::files::write_csv(&channel_csv, &out.channel)?;
+    } else if channel_csv.exists() {
+        std::fs::remove_file(&channel_csv)
+            .with_context(|| format!("removing {}", channel_csv.display()))?;
+    }
     let summary = SimSummary {
         head: output::SummaryHead::of(sc, "sim", model, true),
         metrics: out.metrics,
@@ -102,6 +111,6 @@ pub fn simulate_to_dir(
         wall_time_s,
         provenance: Provenance::of(loaded),
     };
-    output::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    net::files::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

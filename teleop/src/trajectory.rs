@@ -14,7 +14,8 @@ pub const COLUMNS: [&str; 26] = [
     "tau_m1", "tau_m2", "tau_s1", "tau_s2", "e_norm_m",
 ];
 
-fn fields(r: &TrajectoryRow) -> [f64; 26] {
+/// The values of a row, in column order.
+pub fn fields(r: &TrajectoryRow) -> [f64; 26] {
     [
         r.t_s,
         r.x_m[0],

@@ -115,36 +115,71 @@ pub fn assert_success(out: &Output) {
     );
 }
 
-/// The acceptance criteria of a distributed run of the paper scenario, judged from its
-/// `summary.json`: the same for `teleop run` and for compose.
-pub fn assert_paper_run_criteria(s: &serde_json::Value) {
-    assert_eq!(s["completed"], true);
-    // Same system as offline: within 5 mm at every logged step, RMS within 5 %.
-    let dev = num(s, "offline_comparison.max_deviation_m");
-    assert!(
-        dev <= 0.005,
-        "max deviation from the offline sampled run {dev} m"
-    );
-    let ratio = num(s, "offline_comparison.rms_error_ratio");
-    assert!((ratio - 1.0).abs() <= 0.05, "RMS ratio {ratio}");
+/// Largest distance from the offline twin accepted for a real-time run in which some samples
+/// arrived after their due tick, m. With none late, a real-time run must equal its twin bit
+/// for bit. Late samples come from the VM's stalls (up to 135 ms seen under a run's load)
+/// where the delay is shorter than the stall: measured up to 0.095 mm with 387 late samples
+/// (lead 0.1 s then), 0 with none. A one-tick slip of every master-to-slave sample moves the
+/// paper run by 0.23 mm, so this still catches it.
+pub const REAL_TIME_TOLERANCE_M: f64 = 1.5e-4;
+
+/// The acceptance criteria of a distributed run, judged from its `summary.json`: the same
+/// for `teleop run` and for compose. Lockstep: identical to the offline twin. Real time:
+/// within [`REAL_TIME_TOLERANCE_M`] of it, and every sample's fate identical.
+pub fn assert_run_matches_offline(s: &serde_json::Value) {
+    assert_eq!(s["completed"], true, "{s}");
+    let c = &s["offline_comparison"];
+    // The channel's decisions do not depend on timing: same fates, same due times.
+    assert_eq!(c["channel_identical"], true, "channel fates differ: {c}");
+    let late = num(s, "channel.master_to_slave.late") + num(s, "channel.slave_to_master.late");
+    if s["clock"] == "lockstep" || late == 0.0 {
+        assert_eq!(
+            c["identical"], true,
+            "a lockstep run, or a real-time run with no late sample, must equal its offline twin: {c}"
+        );
+    } else {
+        let dev = num(s, "offline_comparison.max_deviation_m");
+        assert!(
+            dev <= REAL_TIME_TOLERANCE_M,
+            "max deviation from the offline sampled run {dev} m: {c}"
+        );
+        let ratio = num(s, "offline_comparison.rms_error_ratio");
+        assert!((ratio - 1.0).abs() <= 1e-3, "RMS ratio {ratio}");
+    }
     for dir in ["master_to_slave", "slave_to_master"] {
-        // Delays follow Tm(t) and Ts(t), as measured by the receiving arms.
-        let p50 = num(s, &format!("channel.{dir}.e2e_error_p50_us"));
-        let p99 = num(s, &format!("channel.{dir}.e2e_error_p99_us"));
-        assert!(
-            p50.abs() <= 1000.0,
-            "{dir}: median end-to-end error {p50} us"
-        );
-        assert!(p99 <= 20_000.0, "{dir}: p99 end-to-end error {p99} us");
-        // No loss configured: nothing dropped, everything due within the run arrived (a few
-        // samples due in the final milliseconds may race the receiver's last tick).
-        assert_eq!(num(s, &format!("channel.{dir}.dropped")), 0.0, "{dir}");
-        let due = num(s, &format!("channel.{dir}.due_within_run"));
-        let got = num(s, &format!("channel.{dir}.received"));
-        assert!(
-            got >= due - 25.0 && got <= due + 25.0,
-            "{dir}: received {got} of {due} due"
-        );
+        if s["clock"] == "real" {
+            // The emulator met its schedule (median within 1 ms; the tails are the VM's
+            // stalls), and samples reached the arm about the lead ahead of their due instant.
+            let p50 = num(s, &format!("channel.{dir}.error_p50_us"));
+            assert!(p50.abs() <= 1000.0, "{dir}: median emulator error {p50} us");
+            let lead = num(s, "channel.lead_us");
+            let early = num(s, &format!("channel.{dir}.arrival_lead_p50_us"));
+            assert!(
+                early > 0.0 && early <= lead,
+                "{dir}: median arrival {early} us before due, lead {lead} us"
+            );
+        }
+    }
+}
+
+/// Everything the channel delivered within the run reached the receiving arm, and nothing
+/// else did (not for runs with forged samples injected).
+pub fn assert_everything_delivered(s: &serde_json::Value) {
+    for dir in ["master_to_slave", "slave_to_master"] {
+        let delivered = num(s, &format!("channel.{dir}.delivered"));
+        let received = num(s, &format!("channel.{dir}.received"));
+        assert_eq!(received, delivered, "{dir}: received {received} of {delivered} delivered");
+    }
+}
+
+/// [`assert_run_matches_offline`] for the paper scenario: nothing lost, every tick run.
+pub fn assert_paper_run_criteria(s: &serde_json::Value) {
+    assert_run_matches_offline(s);
+    assert_everything_delivered(s);
+    for dir in ["master_to_slave", "slave_to_master"] {
+        assert_eq!(num(s, &format!("channel.{dir}.samples")), 20_001.0, "{dir}");
+        assert_eq!(num(s, &format!("channel.{dir}.lost_random")), 0.0, "{dir}");
+        assert_eq!(num(s, &format!("channel.{dir}.lost_outage")), 0.0, "{dir}");
     }
     // Each arm completed exactly duration / dt ticks.
     for arm in ["master", "slave"] {

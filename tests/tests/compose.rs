@@ -38,7 +38,7 @@ struct Project {
     runs: PathBuf,
     /// Extra compose files after docker-compose.yml, and the environment they need.
     files: Vec<&'static str>,
-    env: Vec<(&'static str, PathBuf)>,
+    env: Vec<(&'static str, String)>,
 }
 
 impl Project {
@@ -155,6 +155,33 @@ fn paper_scenario_in_compose_matches_the_offline_run() {
     assert_wrote_everything(&project.dir());
 }
 
+/// `CLOCK=lockstep`: the three containers in virtual time write the offline run, bit for bit.
+#[test]
+fn lockstep_in_compose_equals_the_offline_run() {
+    let _rt = realtime_guard();
+    let Some(mut project) = Project::new("lockstep") else {
+        return;
+    };
+    project.env.push(("CLOCK", "lockstep".into()));
+    let out = project.compose(&["run", "--rm", "report"]);
+    assert!(out.status.success(), "compose run: {}", show(&out));
+    let s = json(&project.dir().join("summary.json"));
+    assert_eq!(s["clock"], "lockstep");
+    assert_paper_run_criteria(&s);
+    let offline = scratch("compose-lockstep-offline");
+    assert_success(&teleop(&[
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--out",
+        offline.to_str().unwrap(),
+    ]));
+    let a = std::fs::read(project.dir().join("trajectory.csv")).unwrap();
+    let b = std::fs::read(offline.join("trajectory.csv")).unwrap();
+    assert!(a == b, "the compose lockstep trajectory differs from the offline run's");
+}
+
 /// The README's secure compose command: certificates from `teleop certs`, the override file,
 /// and the same criteria as the plain run.
 #[test]
@@ -166,7 +193,7 @@ fn secure_compose_matches_the_offline_run() {
     let certs = scratch("compose-certs");
     assert_success(&teleop(&["certs", certs.to_str().unwrap()]));
     project.files.push("docker-compose.secure.yml");
-    project.env.push(("CERTS_DIR", certs));
+    project.env.push(("CERTS_DIR", certs.display().to_string()));
     let out = project.compose(&["run", "--rm", "report"]);
     assert!(out.status.success(), "compose run: {}", show(&out));
     let s = json(&project.dir().join("summary.json"));

@@ -1,12 +1,22 @@
-//! The paper scenario through the three real processes over Zenoh, judged against the offline
-//! sampled-delay run: same trajectory within 5 mm at every logged step, RMS within 5 %, delays
-//! that follow Tm(t) and Ts(t), no loss without loss configured, every tick run. And a lossy
-//! channel that drops about what it should and stays stable.
+//! The paper scenario through the three real processes over Zenoh in real time, judged
+//! against its offline twin (`teleop sim --delay-model sampled`): the same fate for every
+//! sample, the same trajectory within `REAL_TIME_TOLERANCE_M`, everything delivered, every
+//! tick run; a lossy channel that loses what the model says; and the determinism contract:
+//! two runs with the same seed lose the same samples and jitter them alike.
 //!
-//! Each test uses its own session name and port (`teleop run` picks them), so they may run in
-//! parallel.
+//! Each test uses its own session name and port (`teleop run` picks them).
 
-use tests::{assert_paper_run_criteria, assert_success, csv_numbers, json, num, scratch, teleop};
+use common::channel::ChannelRecord;
+use tests::{
+    assert_paper_run_criteria, assert_run_matches_offline, assert_success, json, num, scratch,
+    teleop,
+};
+
+fn channel(dir: &std::path::Path) -> Vec<ChannelRecord> {
+    let mut v: Vec<ChannelRecord> = net::files::read_csv(&dir.join("channel.csv")).unwrap();
+    v.sort_by(|a, b| a.direction.cmp(&b.direction).then(a.seq.cmp(&b.seq)));
+    v
+}
 
 #[test]
 fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
@@ -16,40 +26,85 @@ fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
     assert_success(&out);
     let s = json(&dir.join("summary.json"));
     println!("{}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(s["clock"], "real");
     assert_paper_run_criteria(&s);
 
-    // The delays the emulator applied, from its own log: published - (epoch + t_send) follows
-    // the nominal T(t_send) (median within 1 ms, all but 1 % within 20 ms).
-    let epoch = num(&json(&dir.join("channel.json")), "epoch_unix_ns");
-    let (header, rows) = csv_numbers(&dir.join("channel.csv"));
-    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
-    let (t_send, nominal, published) = (
-        col("t_send_s"),
-        col("nominal_delay_s"),
-        col("published_unix_ns"),
-    );
-    let mut errors: Vec<f64> = rows
-        .iter()
-        .filter(|r| r[published] > 0.0)
-        .map(|r| ((r[published] - epoch) * 1e-9 - r[t_send] - r[nominal]).abs())
-        .collect();
-    assert!(errors.len() > 30_000, "{} samples relayed", errors.len());
+    // The emulator's schedule, from its own log: each delivered sample published the lead
+    // before `epoch + due` (or on arrival when the delay is shorter), the median within 1 ms
+    // of that (the VM's stalls make the tail), and all but a few before their due instant.
+    let c = json(&dir.join("channel.json"));
+    let epoch = num(&c, "epoch_unix_ns");
+    let rows = channel(&dir);
+    let relayed: Vec<&ChannelRecord> = rows.iter().filter(|r| r.published_unix_ns.is_some()).collect();
+    assert_eq!(relayed.len(), 19_569 + 18_892, "samples relayed within the run");
+    let mut errors: Vec<f64> = relayed.iter().filter_map(|r| r.error_us).collect();
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
-    let p99 = errors[errors.len() * 99 / 100];
-    assert!(
-        median < 1e-3 && p99 < 20e-3,
-        "applied delay error: median {median} s, p99 {p99} s"
-    );
+    assert!(median.abs() < 1000.0, "publication error: median {median} us");
+    let before_due = relayed
+        .iter()
+        .filter(|r| (r.published_unix_ns.unwrap() as f64) < epoch + r.due_s.unwrap() * 1e9)
+        .count();
+    assert!(before_due as f64 >= 0.99 * relayed.len() as f64, "{before_due} of {} before due", relayed.len());
+    let traj = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    assert_eq!(traj.lines().count(), 2002, "header and 2001 rows");
+}
 
-    // The merged trajectory has the offline contract.
-    let (header, traj) = csv_numbers(&dir.join("trajectory.csv"));
-    assert_eq!(header[0], "t_s");
-    assert_eq!(traj.len(), 2001);
+/// Loss, jitter and a trace delay, twice with the same seed in real time: the same samples
+/// lost, the same jitter, both runs the same as the offline model's decisions, and both
+/// within the real-time tolerance of the offline trajectory.
+#[test]
+fn the_same_seed_gives_the_same_channel_on_every_run() {
+    let _rt = tests::realtime_guard();
+    let args = [
+        "--set",
+        "run.duration_s=8.0",
+        "--set",
+        "channel={loss_probability=0.05, jitter_s=0.02, seed=7}",
+        "--set",
+        "delay.master_to_slave={kind=\"trace\", points=[[0.0, 0.3], [2.0, 0.5], [5.0, 0.15], [8.0, 0.4]]}",
+    ];
+    let run = |name: &str| {
+        let dir = scratch(name);
+        let mut a = vec!["run", "--no-plots", "--out", dir.to_str().unwrap()];
+        a.extend(args);
+        assert_success(&teleop(&a));
+        let s = json(&dir.join("summary.json"));
+        assert_run_matches_offline(&s);
+        tests::assert_everything_delivered(&s);
+        println!(
+            "{name}: max deviation {} m, late {} + {}",
+            s["offline_comparison"]["max_deviation_m"],
+            s["channel"]["master_to_slave"]["late"],
+            s["channel"]["slave_to_master"]["late"]
+        );
+        (s, channel(&dir))
+    };
+    let (s1, c1) = run("distributed-seed-a");
+    let (_, c2) = run("distributed-seed-b");
+    let off = scratch("distributed-seed-offline");
+    let mut a = vec!["sim", "--delay-model", "sampled", "--no-plots", "--out", off.to_str().unwrap()];
+    a.extend(args);
+    assert_success(&teleop(&a));
+    let c0 = channel(&off);
+    let model = |c: &[ChannelRecord]| c.iter().map(|r| r.model_part()).collect::<Vec<_>>();
+    assert_eq!(c1.len(), 16_002);
+    assert_eq!(model(&c1), model(&c2), "two runs with one seed decided differently");
+    assert_eq!(model(&c1), model(&c0), "the run and the offline model decided differently");
+    // About 5 % lost each way (8 001 samples: the binomial sigma of the count is 19).
+    for d in ["master_to_slave", "slave_to_master"] {
+        let lost = num(&s1, &format!("channel.{d}.lost_random"));
+        assert!((lost - 400.0).abs() < 100.0, "{d}: lost {lost}");
+    }
+    // The jitter is drawn and applied: uniform on [0, 20 ms], mean about 10 ms.
+    let jitter: Vec<f64> = c1.iter().filter(|r| r.due_s.is_some()).map(|r| r.jitter_s).collect();
+    let mean = jitter.iter().sum::<f64>() / jitter.len() as f64;
+    assert!((mean - 0.01).abs() < 0.0005, "mean jitter {mean} s");
+    assert!(jitter.iter().all(|j| (0.0..0.02).contains(j)));
 }
 
 #[test]
-fn a_lossy_channel_drops_about_what_it_should_and_stays_stable() {
+fn a_lossy_channel_loses_what_the_model_says_and_stays_on_its_twin() {
     let _rt = tests::realtime_guard();
     let dir = scratch("distributed-loss");
     let out = teleop(&[
@@ -63,22 +118,16 @@ fn a_lossy_channel_drops_about_what_it_should_and_stays_stable() {
     ]);
     assert_success(&out);
     let s = json(&dir.join("summary.json"));
+    assert_run_matches_offline(&s);
+        tests::assert_everything_delivered(&s);
     for d in ["master_to_slave", "slave_to_master"] {
         let samples = num(&s, &format!("channel.{d}.samples"));
-        let dropped = num(&s, &format!("channel.{d}.dropped"));
-        let rate = dropped / samples;
-        // 8000 samples: the binomial standard deviation of the rate is 0.34 %.
+        let lost = num(&s, &format!("channel.{d}.lost_random"));
+        let rate = lost / samples;
+        // 8001 samples: the binomial standard deviation of the rate is 0.34 %.
         assert!(
             (rate - 0.1).abs() < 0.015,
-            "{d}: dropped {dropped} of {samples} ({rate})"
+            "{d}: lost {lost} of {samples} ({rate})"
         );
     }
-    // Losing one sample in ten at 1 kHz only makes the hold a millisecond older now and then:
-    // the run stays close to the lossless offline run and finite.
-    assert!(num(&s, "tracking.max_m") < 1.0);
-    let dev = num(&s, "offline_comparison.max_deviation_m");
-    assert!(
-        dev < 0.005,
-        "deviation from the lossless offline run {dev} m"
-    );
 }

@@ -38,11 +38,8 @@ fn scheduled_outages_are_detected_held_and_recovered() {
             "{arm}: longest outage {longest} s"
         );
     }
-    let dev = num(&s, "offline_comparison.max_deviation_m");
-    assert!(
-        dev <= 0.005,
-        "deviation from the offline run with the same outages: {dev} m"
-    );
+    tests::assert_run_matches_offline(&s);
+    tests::assert_everything_delivered(&s);
     let (header, rows) = csv_numbers(&dir.join("trajectory.csv"));
     let col = |n: &str| header.iter().position(|h| h == n).unwrap();
     let vmax = rows
@@ -144,7 +141,7 @@ fn sigterm_stops_everything_cleanly() {
 /// by reason, and the trajectory is the one a clean run gives.
 #[test]
 fn garbage_on_the_live_topics_changes_nothing() {
-    use net::wire::{encode, StateMsg};
+    use net::wire::{encode, seal, DeliveryMsg, StateMsg};
     use zenoh::Wait;
     let _rt = realtime_guard();
     let dir = scratch("faults-garbage");
@@ -184,12 +181,6 @@ fn garbage_on_the_live_topics_changes_nothing() {
         x_m: [x, x],
         xd_m_s: [0.0, 0.0],
     };
-    let topics = [
-        "master/state",
-        "slave/state",
-        "master/state/delayed",
-        "slave/state/delayed",
-    ];
     let mut rng: u64 = 0x9e37_79b9;
     let mut next = || {
         rng = rng
@@ -197,12 +188,28 @@ fn garbage_on_the_live_topics_changes_nothing() {
             .wrapping_add(1442695040888963407);
         rng >> 33
     };
+    // Raw states go to the emulator, deliveries straight to the arms' delayed inputs (as a
+    // forger would send them).
+    // A delay each receiver accepts: Tm in [0.1, 0.5] s, Ts in [0.9, 1.3] s.
+    let delivery = |m: StateMsg, delay_s: f64| {
+        let due_s = m.t_send_s + delay_s;
+        encode(&DeliveryMsg { state: m, due_s })
+    };
     let started = Instant::now();
     let mut sent = 0;
     while started.elapsed() < Duration::from_secs(4) {
-        for t in topics {
+        for (t, delay) in [
+            ("master/state", None),
+            ("slave/state", None),
+            ("master/state/delayed", Some(0.3)),
+            ("slave/state/delayed", Some(1.1)),
+        ] {
             let key = format!("teleop/{session}/{t}");
-            let mut valid = encode(&good(&session, 1, 0.5));
+            let enc = |m: StateMsg| match delay {
+                Some(d) => delivery(m, d),
+                None => encode(&m),
+            };
+            let valid = enc(good(&session, 1, 0.5));
             let payloads: Vec<Vec<u8>> = vec![
                 (0..(next() % 64)).map(|_| next() as u8).collect(), // random bytes
                 valid[..valid.len() / 2].to_vec(),                  // truncated
@@ -211,17 +218,21 @@ fn garbage_on_the_live_topics_changes_nothing() {
                     v[0] = 99;
                     v
                 }, // wrong version
-                encode(&StateMsg {
+                {
+                    let mut v = valid.clone();
+                    let i = v.len() / 2;
+                    v[i] ^= 0x10;
+                    v
+                }, // a flipped bit
+                seal(valid[1], &valid[2..valid.len() - 6]), // a body cut short, sealed anew
+                enc(StateMsg {
                     x_m: [f64::NAN, 0.0],
                     ..good(&session, 2, 0.0)
                 }), // NaN
-                encode(&good(&session, 2, 1e6)),                    // absurd value
-                encode(&good("someone-else", 3_000, 0.1)),          // another session
-                encode(&good(&session, 90_000_000, 0.1)),           // from the future
-                {
-                    valid.truncate(valid.len());
-                    valid
-                }, // a stale replay
+                enc(good(&session, 2, 1e6)),                // absurd value
+                enc(good("someone-else", 3_000, 0.1)),      // another session
+                enc(good(&session, 90_000_000, 0.1)),       // from the future
+                valid.clone(),                              // a stale replay
             ];
             for p in payloads {
                 z.put(&key, p).wait().unwrap();
@@ -238,15 +249,12 @@ fn garbage_on_the_live_topics_changes_nothing() {
     );
     assert!(sent > 1000);
     let s = json(&dir.join("summary.json"));
-    let dev = num(&s, "offline_comparison.max_deviation_m");
-    assert!(
-        dev <= 0.005,
-        "garbage changed the trajectory: {dev} m from the clean offline run"
-    );
+    // The garbage changed nothing: the run is its clean offline twin.
+    tests::assert_run_matches_offline(&s);
     for arm in ["master", "slave"] {
         let r = json(&dir.join(format!("{arm}.json")));
         let rejected = &r["inbox"]["rejected"];
-        for reason in ["version", "malformed", "value", "session", "time"] {
+        for reason in ["version", "checksum", "malformed", "value", "session", "time"] {
             assert!(
                 rejected[reason].as_u64().unwrap_or(0) > 0,
                 "{arm}: nothing rejected as {reason}: {rejected}"
@@ -258,7 +266,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
         );
     }
     let c = json(&dir.join("channel.json"));
-    for reason in ["version", "malformed", "value", "session", "time"] {
+    for reason in ["version", "checksum", "malformed", "value", "session", "time", "replay"] {
         assert!(
             c["rejected"][reason].as_u64().unwrap_or(0) > 0,
             "emulator: nothing rejected as {reason}"

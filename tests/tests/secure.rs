@@ -6,7 +6,7 @@
 //! TLS settings only, and no access-control rules of their own (which would otherwise filter
 //! their own forged puts and prove nothing).
 
-use net::wire::{decode, encode, StateMsg};
+use net::wire::{decode, encode, DeliveryMsg, StateMsg};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -96,14 +96,14 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
         intruders.push((who, z));
     }
     // The master's certificate may read the slave's delayed state: a template for forgeries.
-    let latest: Arc<Mutex<Option<StateMsg>>> = Arc::default();
+    let latest: Arc<Mutex<Option<DeliveryMsg>>> = Arc::default();
     let _tap = {
         let latest = latest.clone();
         intruders[0]
             .1
             .declare_subscriber(format!("teleop/{session}/slave/state/delayed"))
             .callback(move |s| {
-                if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
+                if let Ok(m) = decode::<DeliveryMsg>(&s.payload().to_bytes()) {
                     *latest.lock().unwrap() = Some(m);
                 }
             })
@@ -143,10 +143,13 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
         for (who, z) in &intruders {
             let Some(t) = &template else { continue };
             for side in ["master", "slave"] {
-                let fake = StateMsg {
-                    seq: t.seq + 1,
-                    x_m: [t.x_m[0] + 0.2, t.x_m[1] + 0.2],
-                    ..t.clone()
+                let fake = DeliveryMsg {
+                    state: StateMsg {
+                        seq: t.state.seq + 1,
+                        x_m: [t.state.x_m[0] + 0.2, t.state.x_m[1] + 0.2],
+                        ..t.state.clone()
+                    },
+                    due_s: t.due_s + 0.001,
                 };
                 z.put(
                     format!("teleop/{session}/{side}/state/delayed"),
@@ -159,7 +162,7 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
             // Raw state under another program's name: refused (the emulator would count
             // another session's message as `session` if it got in).
             if *who != "master" {
-                let mut other = t.clone();
+                let mut other = t.state.clone();
                 other.session = "someone-else".into();
                 z.put(format!("teleop/{session}/master/state"), encode(&other))
                     .wait()
@@ -232,16 +235,11 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
     if s["secure"] != true {
         failures.push(format!("summary.json says secure = {}", s["secure"]));
     }
-    let dev = num(&s, "offline_comparison.max_deviation_m");
-    // The distributed runs' tolerance (5 mm; measured 0.05-0.66 mm over 8 runs): a VM stall
-    // moves a run by tenths of a millimetre. Forgeries that got in are caught by the counters.
-    if s["completed"] != true || dev > 0.005 {
-        failures.push(format!(
-            "the secure run (completed {}) is {dev} m from the offline run",
-            s["completed"]
-        ));
-    }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // Nothing got in: the run is its offline twin (bit for bit unless a VM stall made a
+    // sample late; see `REAL_TIME_TOLERANCE_M`).
+    tests::assert_run_matches_offline(&s);
+    tests::assert_everything_delivered(&s);
 }
 
 #[test]

@@ -1,0 +1,160 @@
+//! Lockstep: the three real processes over Zenoh in virtual time reproduce the offline
+//! sampled model bit for bit. For each scenario of the table, `teleop run --clock lockstep`
+//! and `teleop sim --delay-model sampled` write the same `trajectory.csv`, byte for byte, and
+//! the same decision for every sample in `channel.csv`. And a dead or stopped program does not
+//! hang the others.
+
+use common::channel::ChannelRecord;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use tests::{assert_run_matches_offline, assert_success, json, scratch, teleop, teleop_bin, workspace};
+
+/// The scenarios of the equality table: name, scenario file (None: the paper), overrides.
+const CASES: &[(&str, Option<&str>, &[&str])] = &[
+    ("paper", None, &[]),
+    (
+        "loss-jitter",
+        None,
+        &["channel={loss_probability=0.05, jitter_s=0.02, seed=7}"],
+    ),
+    (
+        "reorder-allow",
+        None,
+        &["channel={jitter_s=0.05, reorder=\"allow\", seed=3}"],
+    ),
+    (
+        "outages-damp",
+        None,
+        &[
+            "channel.outage=[{start_s=3.0, duration_s=2.0, direction=\"master_to_slave\"}, {start_s=8.0, duration_s=1.5, direction=\"both\"}]",
+            "link.on_outage=\"damp\"",
+        ],
+    ),
+    (
+        "trace-delay",
+        None,
+        &[
+            "delay.master_to_slave={kind=\"trace\", points=[[0.0, 0.3], [5.0, 0.8], [10.0, 0.05], [20.0, 0.4]]}",
+            "delay.slave_to_master={kind=\"trace\", points=[[0.0, 1.0], [7.0, 0.6], [14.0, 1.3]]}",
+        ],
+    ),
+    ("adaptive-filtered-moon", Some("scenarios/moon.toml"), &[]),
+    (
+        "zero-delay",
+        None,
+        &[
+            "run.duration_s=3.0",
+            "delay.master_to_slave={kind=\"constant\", delay_s=0.0}",
+            "delay.slave_to_master={kind=\"constant\", delay_s=0.0}",
+        ],
+    ),
+];
+
+fn args_of<'a>(out: &'a str, scenario: Option<&'a str>, sets: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["--no-plots", "--out", out];
+    if let Some(f) = scenario {
+        a.extend(["--scenario", f]);
+    }
+    for s in sets {
+        a.extend(["--set", s]);
+    }
+    a
+}
+
+fn model_columns(dir: &Path) -> Vec<(String, u64, u64, u64, u64, Option<u64>, common::channel::Fate)> {
+    let mut v: Vec<ChannelRecord> = net::files::read_csv(&dir.join("channel.csv")).unwrap();
+    v.sort_by(|a, b| a.direction.cmp(&b.direction).then(a.seq.cmp(&b.seq)));
+    v.iter().map(|r| r.model_part()).collect()
+}
+
+#[test]
+fn lockstep_runs_equal_the_offline_sampled_model_bit_for_bit() {
+    let _rt = tests::realtime_guard();
+    for (name, scenario, sets) in CASES {
+        let run = scratch(&format!("lockstep-{name}"));
+        let sim = scratch(&format!("lockstep-{name}-offline"));
+        let started = Instant::now();
+        let mut a = vec!["run", "--clock", "lockstep"];
+        a.extend(args_of(run.to_str().unwrap(), *scenario, sets));
+        assert_success(&teleop(&a));
+        let wall = started.elapsed();
+        let mut a = vec!["sim", "--delay-model", "sampled"];
+        a.extend(args_of(sim.to_str().unwrap(), *scenario, sets));
+        assert_success(&teleop(&a));
+        let s = json(&run.join("summary.json"));
+        assert_eq!(s["clock"], "lockstep", "{name}");
+        assert_run_matches_offline(&s);
+        tests::assert_everything_delivered(&s);
+        let a = std::fs::read(run.join("trajectory.csv")).unwrap();
+        let b = std::fs::read(sim.join("trajectory.csv")).unwrap();
+        assert!(a == b, "{name}: trajectory.csv differs from the offline run's");
+        assert_eq!(model_columns(&run), model_columns(&sim), "{name}: channel decisions differ");
+        println!("{name}: identical, {:.2} s wall for the whole teleop run", wall.as_secs_f64());
+    }
+}
+
+/// The slave is killed in the middle of a lockstep run: the emulator sees it go and lets the
+/// master run on (holding, its link lost) to the end, and `teleop run` fails naming the slave
+/// with an incomplete summary.
+#[test]
+fn a_killed_slave_does_not_hang_a_lockstep_run() {
+    let _rt = tests::realtime_guard();
+    let dir = scratch("lockstep-kill");
+    let child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--clock", "lockstep", "--no-plots", "--set", "run.duration_s=1000.0"])
+        .args(["--out", dir.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
+    let killed = Command::new("pkill").args(["-KILL", "-f", "--", &pattern]).status().unwrap();
+    assert!(killed.success(), "no slave process matched {pattern}");
+    let started = Instant::now();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the slave process failed"), "{stderr}");
+    assert!(started.elapsed() < Duration::from_secs(60), "took {:?}", started.elapsed());
+    let m = json(&dir.join("master.json"));
+    assert!(
+        m["link"]["outages"].as_u64().unwrap_or(0) >= 1,
+        "the master should have run on with its link lost: {m}"
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], false);
+    assert!(s["reason"].as_str().unwrap().contains("slave"), "{s}");
+}
+
+/// The slave is stopped (SIGSTOP) in the middle of a lockstep run: nothing hangs. Once its
+/// Zenoh session's lease expires the emulator lets the master run to the end; `teleop run`
+/// then stops the slave and fails naming it.
+#[test]
+fn a_stopped_slave_does_not_hang_a_lockstep_run() {
+    let _rt = tests::realtime_guard();
+    let dir = scratch("lockstep-stop");
+    let child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--clock", "lockstep", "--no-plots", "--set", "run.duration_s=1000.0"])
+        .args(["--out", dir.to_str().unwrap()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
+    let stopped = Command::new("pkill").args(["-STOP", "-f", "--", &pattern]).status().unwrap();
+    assert!(stopped.success(), "no slave process matched {pattern}");
+    let started = Instant::now();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let _ = Command::new("pkill").args(["-KILL", "-f", "--", &pattern]).status();
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("slave"), "{stderr}");
+    assert!(started.elapsed() < Duration::from_secs(90), "took {:?}", started.elapsed());
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["completed"], false, "{s}");
+}
