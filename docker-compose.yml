@@ -14,6 +14,10 @@ version: "2.4"
 
 x-teleop: &teleop
   image: ${TELEOP_IMAGE:-teleop:local}
+  # Only used when the image is missing: it stops with a message naming docker/build.sh.
+  build:
+    context: docker
+    dockerfile: missing-image.Dockerfile
   networks: [teleop]
   volumes:
     - ./scenarios:/scenarios:ro

@@ -14,7 +14,7 @@ use crate::{Side, Vec2};
 use serde::{Deserialize, Serialize};
 
 /// The paper's setup (Section 4, slave g = 5, adaptive), also the default scenario.
-pub const PAPER_TOML: &str = include_str!("../../scenarios/paper.toml");
+pub const PAPER_TOML: &str = include_str!("paper.toml");
 
 /// A scenario was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

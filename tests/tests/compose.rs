@@ -155,6 +155,35 @@ fn paper_scenario_in_compose_matches_the_offline_run() {
     assert_wrote_everything(&project.dir());
 }
 
+/// A fresh clone has no image: `docker compose up` stops at once with a message that names the
+/// one command to run first, instead of trying to pull from a registry.
+#[test]
+fn compose_without_the_image_says_what_to_run_first() {
+    if !docker_answers() {
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but no Docker engine answers");
+        return;
+    }
+    let name = format!("teleoptestnoimage{}", std::process::id());
+    let prog = compose_program();
+    let out = Command::new(&prog[0])
+        .args(&prog[1..])
+        .current_dir(workspace())
+        .env("TELEOP_IMAGE", format!("{name}:missing"))
+        .env("RUNS_DIR", scratch("compose-no-image"))
+        .args(["-p", &name, "up", "--no-start"])
+        .output()
+        .expect("running compose");
+    let text = show(&out);
+    let _ = Command::new(&prog[0])
+        .args(&prog[1..])
+        .current_dir(workspace())
+        .env("TELEOP_IMAGE", format!("{name}:missing"))
+        .args(["-p", &name, "down", "--remove-orphans"])
+        .output();
+    assert!(!out.status.success(), "compose up without an image succeeded: {text}");
+    assert!(text.contains("run docker/build.sh first"), "no hint to run docker/build.sh: {text}");
+}
+
 /// `CLOCK=lockstep`: the three containers in virtual time write the offline run, bit for bit.
 #[test]
 fn lockstep_in_compose_equals_the_offline_run() {
