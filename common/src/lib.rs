@@ -13,6 +13,7 @@ pub mod arm;
 pub mod channel;
 pub mod controller;
 pub mod delay;
+pub mod environment;
 pub mod link;
 pub mod metrics;
 pub mod operator;
@@ -22,6 +23,7 @@ pub mod scenario;
 pub mod side;
 pub mod sim;
 pub mod tick;
+pub mod trajectory;
 pub mod trig;
 
 /// A task-space or joint-space 2-vector (m, m/s, rad, rad/s, N or N m depending on the name).

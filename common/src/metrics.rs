@@ -2,7 +2,9 @@
 //! `x_m - x_s(t - Ts(t))` (what the master actually feels), condition (11), and the final
 //! gravity estimates against the true parameters.
 
+use crate::environment::ContactStats;
 use crate::scenario::Scenario;
+use crate::trajectory::TrajectoryRow;
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -143,6 +145,47 @@ pub struct RunMetrics {
     pub stability_condition: StabilityCondition,
     /// Final gravity estimates.
     pub estimates: Estimates,
+    /// Contact with the slave's environment.
+    pub contact: ContactFigures,
+}
+
+/// `contact` of `summary.json`: the slave's contact with its walls, and how well the operator
+/// feels it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactFigures {
+    /// Walls in the scenario.
+    pub walls: usize,
+    /// Measured on the slave tick by tick.
+    #[serde(flatten)]
+    pub stats: ContactStats,
+    /// RMS over the run of `|F_m(t) - F_e(t - Ts(t))|`, the force the operator feels against
+    /// the environment force it stands for, delayed by the return trip, N: the usual
+    /// transparency measure (0 for a transparent link). From the logged rows, `F_e` linearly
+    /// interpolated between them, zero before t = 0.
+    pub force_tracking_rms_n: f64,
+}
+
+/// RMS of `|F_m(t) - F_e(t - Ts(t))|` over logged rows, N.
+pub fn force_tracking_rms_n(rows: &[TrajectoryRow], ts: &crate::delay::DelayProfile) -> f64 {
+    if rows.is_empty() {
+        return 0.0;
+    }
+    let fe_at = |t: f64| -> Vec2 {
+        if t <= rows[0].t_s {
+            return if t < 0.0 { Vec2::zeros() } else { rows[0].f_e };
+        }
+        let i = rows.partition_point(|r| r.t_s <= t);
+        if i >= rows.len() {
+            return rows[rows.len() - 1].f_e;
+        }
+        let (a, b) = (&rows[i - 1], &rows[i]);
+        a.f_e + (b.f_e - a.f_e) * ((t - a.t_s) / (b.t_s - a.t_s))
+    };
+    let sum: f64 = rows
+        .iter()
+        .map(|r| (r.f_m - fe_at(r.t_s - ts.delay_s(r.t_s))).norm_squared())
+        .sum();
+    (sum / rows.len() as f64).sqrt()
 }
 
 /// Fault figures of a run: link outages seen by each arm and actuator saturation.
@@ -156,6 +199,34 @@ pub struct Faults {
     pub master_saturated_ticks: u64,
     /// Steps at which the slave's law asked for more than `tau_max_nm`.
     pub slave_saturated_ticks: u64,
+}
+
+/// The figures of a run from its logged rows (the same function judges offline and
+/// distributed runs).
+pub fn metrics_from_rows(
+    scenario: &Scenario,
+    rows: &[TrajectoryRow],
+    contact: ContactStats,
+) -> RunMetrics {
+    let d = scenario.duration_s;
+    let last = rows.last();
+    let arr = |v: Vec2| [v[0], v[1]];
+    RunMetrics {
+        contact: ContactFigures {
+            walls: scenario.environment.walls().len(),
+            stats: contact,
+            force_tracking_rms_n: force_tracking_rms_n(rows, &scenario.ts),
+        },
+        tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s)), d),
+        delayed_tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s_at_master)), d),
+        stability_condition: StabilityCondition::of(scenario),
+        estimates: Estimates {
+            slave_a_hat_final: last.map(|r| arr(r.a_hat_s)).unwrap_or_default(),
+            slave_a_true: arr(scenario.slave.arm.gravity_params()),
+            master_a_hat_final: last.map(|r| arr(r.a_hat_m)).unwrap_or_default(),
+            master_a_true: arr(scenario.master.arm.gravity_params()),
+        },
+    }
 }
 
 /// Largest distance between two trajectories sampled on the same grid, m: the larger of the
@@ -194,7 +265,7 @@ mod tests {
 }
 
 /// Peak end-effector speed of either arm over `[from_s, to_s]`, m/s.
-pub fn peak_speed_m_s(rows: &[crate::sim::TrajectoryRow], from_s: f64, to_s: f64) -> f64 {
+pub fn peak_speed_m_s(rows: &[TrajectoryRow], from_s: f64, to_s: f64) -> f64 {
     rows.iter()
         .filter(|r| r.t_s >= from_s - 1e-9 && r.t_s <= to_s + 1e-9)
         .map(|r| r.v_m.norm().max(r.v_s.norm()))
@@ -204,7 +275,7 @@ pub fn peak_speed_m_s(rows: &[crate::sim::TrajectoryRow], from_s: f64, to_s: f64
 /// The empirical stability test of a sweep: the speed envelope of the last 5 s against the
 /// 5 s before, `peak(last 5 s) / peak(previous 5 s)`. A decaying (stable) run gives < 1, a
 /// growing oscillation > 1.
-pub fn speed_growth(rows: &[crate::sim::TrajectoryRow], duration_s: f64) -> (f64, f64) {
+pub fn speed_growth(rows: &[TrajectoryRow], duration_s: f64) -> (f64, f64) {
     let last = peak_speed_m_s(rows, duration_s - LAST_WINDOW_S, duration_s);
     let before = peak_speed_m_s(
         rows,

@@ -10,6 +10,7 @@
 
 use crate::arm::{ArmParams, Frame};
 use crate::controller::ControllerHalf;
+use crate::environment::Environment;
 use crate::operator::Operator;
 use crate::rk4;
 use crate::Vec2;
@@ -53,6 +54,11 @@ impl SideState {
 /// What a side shows the world at one instant: what it publishes and logs.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SideOutputs {
+    /// The environment's force on the end effector, `F_e` (slave; zero in free space), N.
+    pub f_env_n: Vec2,
+    /// The coupling force of the half of (8) on its own end effector, `-k e - b x'`, N: on the
+    /// master, the force the operator's hand feels from the slave.
+    pub f_coupling_n: Vec2,
     /// End-effector position, m.
     pub x_m: Vec2,
     /// End-effector velocity `J q'`, m/s.
@@ -64,14 +70,16 @@ pub struct SideOutputs {
 }
 
 /// One side in closed loop.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ArmSide {
     /// The true arm: its g lives here and only here.
     pub arm: ArmParams,
     /// The controller half, which knows the geometry and, in `known` mode, the true `a`.
     pub controller: ControllerHalf,
-    /// The operator's hand (master) or `Operator::None` (slave: no environment force).
+    /// The operator's hand (master) or `Operator::None` (slave).
     pub operator: Operator,
+    /// The walls the end effector can touch (slave; none on the master): `F_e` of (1).
+    pub environment: Environment,
 }
 
 impl ArmSide {
@@ -101,8 +109,11 @@ impl ArmSide {
     ) -> StateVector {
         let qd = f.qd_rad_s;
         let u = self.controller.joint_torque(f, a_hat, x_remote_m);
-        // The force the hand applies to the arm is -F_h (1).
-        let f_ext = -self.operator.force_with(f_h0_n, f.x_m, f.xd_m_s);
+        // The force the hand applies to the arm is -F_h, the environment's is F_e (1).
+        let mut f_ext = -self.operator.force_with(f_h0_n, f.x_m, f.xd_m_s);
+        if !self.environment.is_empty() {
+            f_ext += self.environment.force_n(f.x_m, f.xd_m_s);
+        }
         let qdd = self.arm.acceleration_at(f, u, f_ext);
         let a_rate = self.controller.a_hat_rate(f, a_hat, x_remote_m);
         StateVector::from_column_slice(&[qd[0], qd[1], qdd[0], qdd[1], a_rate[0], a_rate[1]])
@@ -174,7 +185,10 @@ impl ArmSide {
             .kinematics
             .frame(state.q_rad(), state.qd_rad_s());
         let u = self.controller.joint_torque(&f, state.a_hat(), x_remote_m);
+        let e = self.controller.coupling_error(f.x_m, x_remote_m);
         SideOutputs {
+            f_env_n: self.environment.force_n(f.x_m, f.xd_m_s),
+            f_coupling_n: -self.controller.k * e - self.controller.b * f.xd_m_s,
             x_m: f.x_m,
             xd_m_s: f.xd_m_s,
             tau_nm: self.controller.paper_torque(u),

@@ -12,11 +12,13 @@
 //! Before t = 0 a delayed signal equals the sender's initial position.
 
 use crate::channel::{ChannelModel, ChannelRecord, Fate};
-use crate::metrics::{error_stats, Estimates, Faults, RunMetrics, StabilityCondition};
+use crate::environment::{ContactMeter, ContactStats};
+use crate::metrics::{metrics_from_rows, Faults, RunMetrics};
 use crate::rk4;
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
-use crate::tick::{ArmLoop, Receiver, SideRow};
+use crate::tick::{ArmLoop, Receiver};
+pub use crate::trajectory::TrajectoryRow;
 use crate::{Side, Vec2};
 use nalgebra::SVector;
 
@@ -40,39 +42,6 @@ impl DelayModel {
             DelayModel::Sampled => "sampled",
         }
     }
-}
-
-/// One logged instant of a run. Column contract of `trajectory.csv`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrajectoryRow {
-    /// Time, s.
-    pub t_s: f64,
-    /// Master position, m.
-    pub x_m: Vec2,
-    /// Slave position, m.
-    pub x_s: Vec2,
-    /// Master velocity, m/s.
-    pub v_m: Vec2,
-    /// Slave velocity, m/s.
-    pub v_s: Vec2,
-    /// Master estimate in use, N m.
-    pub a_hat_m: Vec2,
-    /// Slave estimate in use, N m.
-    pub a_hat_s: Vec2,
-    /// `Tm(t)`, s.
-    pub tm_s: f64,
-    /// `Ts(t)`, s.
-    pub ts_s: f64,
-    /// Operator force `F_h`, N.
-    pub f_h: Vec2,
-    /// The slave position the master used, `x_s(t - Ts(t))`, m.
-    pub x_s_at_master: Vec2,
-    /// The master position the slave used, `x_m(t - Tm(t))`, m.
-    pub x_m_at_slave: Vec2,
-    /// `tau_m` of (8), N m.
-    pub tau_m: Vec2,
-    /// `tau_s` of (8), N m.
-    pub tau_s: Vec2,
 }
 
 /// A state became non-finite: the run is stopped rather than writing NaN.
@@ -102,31 +71,12 @@ pub struct SimOutput {
     pub faults: Faults,
 }
 
-/// The figures of a run from its logged rows (the same function judges offline and
-/// distributed runs).
-pub fn metrics_from_rows(scenario: &Scenario, rows: &[TrajectoryRow]) -> RunMetrics {
-    let d = scenario.duration_s;
-    let last = rows.last();
-    let arr = |v: Vec2| [v[0], v[1]];
-    RunMetrics {
-        tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s)), d),
-        delayed_tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s_at_master)), d),
-        stability_condition: StabilityCondition::of(scenario),
-        estimates: Estimates {
-            slave_a_hat_final: last.map(|r| arr(r.a_hat_s)).unwrap_or_default(),
-            slave_a_true: arr(scenario.slave.arm.gravity_params()),
-            master_a_hat_final: last.map(|r| arr(r.a_hat_m)).unwrap_or_default(),
-            master_a_true: arr(scenario.master.arm.gravity_params()),
-        },
-    }
-}
-
 /// Run a scenario offline, keeping every row (and, in the sampled model, every channel
 /// record).
 pub fn simulate(scenario: &Scenario, model: DelayModel) -> Result<SimOutput, NonFinite> {
     let mut sink = Collect::default();
-    let faults = simulate_into(scenario, model, &mut sink)?;
-    let metrics = metrics_from_rows(scenario, &sink.rows);
+    let (faults, contact) = simulate_into(scenario, model, &mut sink)?;
+    let metrics = metrics_from_rows(scenario, &sink.rows, contact);
     Ok(SimOutput {
         rows: sink.rows,
         channel: sink.channel,
@@ -135,12 +85,13 @@ pub fn simulate(scenario: &Scenario, model: DelayModel) -> Result<SimOutput, Non
     })
 }
 
-/// Run a scenario offline, handing rows and channel records to `sink` as they are produced.
+/// Run a scenario offline, handing rows and channel records to `sink` as they are produced;
+/// returns the faults and the slave's contact figures.
 pub fn simulate_into(
     scenario: &Scenario,
     model: DelayModel,
     sink: &mut dyn Sink,
-) -> Result<Faults, NonFinite> {
+) -> Result<(Faults, ContactStats), NonFinite> {
     match model {
         DelayModel::Continuous => run_continuous(scenario, sink),
         DelayModel::Sampled => run_sampled(scenario, sink),
@@ -185,6 +136,8 @@ fn row(
         x_m_at_slave: rs,
         tau_m: om.tau_nm,
         tau_s: os.tau_nm,
+        f_e: os.f_env_n,
+        f_m: om.f_coupling_n,
     }
 }
 
@@ -215,33 +168,9 @@ impl Sink for Collect {
     }
 }
 
-impl TrajectoryRow {
-    /// The row of one instant from the two sides' own log rows (offline and after a
-    /// distributed run alike).
-    pub fn from_sides(sc: &Scenario, m: &SideRow, s: &SideRow) -> TrajectoryRow {
-        let t_s = m.t_s;
-        TrajectoryRow {
-            t_s,
-            x_m: m.x_m,
-            x_s: s.x_m,
-            v_m: m.xd_m_s,
-            v_s: s.xd_m_s,
-            a_hat_m: m.a_hat,
-            a_hat_s: s.a_hat,
-            tm_s: sc.tm.delay_s(t_s),
-            ts_s: sc.ts.delay_s(t_s),
-            f_h: m.f_h_n,
-            x_s_at_master: m.remote_x_m,
-            x_m_at_slave: s.remote_x_m,
-            tau_m: m.tau_nm,
-            tau_s: s.tau_nm,
-        }
-    }
-}
-
 /// The sampled model: each side an [`ArmLoop`], each direction a [`ChannelModel`] feeding the
 /// other side's [`Receiver`], in the order a process does it (publish, release, finish).
-fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinite> {
+fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, ContactStats), NonFinite> {
     let mut master = ArmLoop::new(sc, Side::Master);
     let mut slave = ArmLoop::new(sc, Side::Slave);
     // to_slave carries master samples (Tm), to_master slave samples (Ts).
@@ -278,12 +207,13 @@ fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinite> 
         }
     }
     let end_s = sc.duration_s;
-    Ok(Faults {
+    let faults = Faults {
         master_link: master.link_stats(end_s),
         slave_link: slave.link_stats(end_s),
         master_saturated_ticks: master.saturated_ticks(),
         slave_saturated_ticks: slave.saturated_ticks(),
-    })
+    };
+    Ok((faults, slave.contact()))
 }
 
 /// Step-grid history of one side's position for the continuous model.
@@ -319,7 +249,7 @@ impl History {
 }
 
 /// The continuous model has no samples, so no outages; saturation is counted.
-fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinite> {
+fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, ContactStats), NonFinite> {
     let master = sc.arm_side(Side::Master);
     let slave = sc.arm_side(Side::Slave);
     let (km, ks) = (
@@ -339,12 +269,18 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinit
         x_m: Vec::with_capacity(cap),
     };
     let mut faults = Faults::default();
+    let mut contact = ContactMeter::default();
     for i in 0..=sc.steps {
         let t = sc.t_s(i);
         check(Side::Master, t, i, &sm)?;
         check(Side::Slave, t, i, &ss)?;
         let xm = km.forward(sm.q_rad());
         let xs = ks.forward(ss.q_rad());
+        if !slave.environment.is_empty() {
+            let f = ks.frame(ss.q_rad(), ss.qd_rad_s());
+            let fe = slave.environment.force_n(f.x_m, f.xd_m_s);
+            contact.tick(&slave.environment, t, sc.dt_s, f.x_m, f.xd_m_s, fe);
+        }
         hm.x_m.push(xm);
         hs.x_m.push(xs);
         // Time-only inputs at the three distinct stage times; the first is also t itself.
@@ -394,5 +330,5 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<Faults, NonFinit
         sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
         ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
     }
-    Ok(faults)
+    Ok((faults, contact.stats()))
 }

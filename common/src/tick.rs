@@ -16,6 +16,7 @@
 //! number.
 
 use crate::delay::DelayLine;
+use crate::environment::{ContactMeter, ContactStats};
 use crate::link::{LinkMonitor, LinkState, OnOutage, OutageStats};
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
@@ -159,6 +160,11 @@ pub struct SideRow {
     pub a_hat: Vec2,
     /// Operator force `F_h` (master), N.
     pub f_h_n: Vec2,
+    /// The environment's force `F_e` on the end effector (slave), N.
+    pub f_env_n: Vec2,
+    /// The coupling force of the half of (8) actually applied, `-k e - b x'` (on the master:
+    /// what the operator feels), N.
+    pub f_coupling_n: Vec2,
 }
 
 /// What a tick reports besides the new state.
@@ -185,6 +191,7 @@ pub struct ArmLoop {
     link: LinkState,
     saturated_ticks: u64,
     stepped: u64,
+    contact: ContactMeter,
 }
 
 impl ArmLoop {
@@ -202,6 +209,7 @@ impl ArmLoop {
             link: LinkState::Waiting,
             saturated_ticks: 0,
             stepped: 0,
+            contact: ContactMeter::default(),
         }
     }
 
@@ -262,8 +270,11 @@ impl ArmLoop {
         } else {
             held.x_m
         };
+        let out = self.arm.outputs(t, &self.state, x_used);
+        if !self.arm.environment.is_empty() {
+            self.contact.tick(&self.arm.environment, t, self.dt_s, out.x_m, out.xd_m_s, out.f_env_n);
+        }
         let row = (i % self.log_every == 0 || i == self.steps).then(|| {
-            let out = self.arm.outputs(t, &self.state, x_used);
             SideRow {
                 step: i,
                 t_s: t,
@@ -274,6 +285,8 @@ impl ArmLoop {
                 tau_nm: out.tau_nm,
                 a_hat: self.state.a_hat(),
                 f_h_n: out.f_h_n,
+                f_env_n: out.f_env_n,
+                f_coupling_n: out.f_coupling_n,
             }
         });
         if i < self.steps {
@@ -296,6 +309,11 @@ impl ArmLoop {
     /// Steps taken so far.
     pub fn stepped(&self) -> u64 {
         self.stepped
+    }
+
+    /// Contact figures so far (all zero in free space).
+    pub fn contact(&self) -> ContactStats {
+        self.contact.stats()
     }
 
     /// Ticks at which the applied law asked for more than `tau_max_nm`.

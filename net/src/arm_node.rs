@@ -70,6 +70,18 @@ pub struct ArmRow {
     pub fh1_n: f64,
     /// Operator force (master), N.
     pub fh2_n: f64,
+    /// The environment's force on the end effector (slave), N.
+    #[serde(default)]
+    pub fe1_n: f64,
+    /// The environment's force on the end effector (slave), N.
+    #[serde(default)]
+    pub fe2_n: f64,
+    /// The coupling force of the half of (8) (master: what the operator feels), N.
+    #[serde(default)]
+    pub fc1_n: f64,
+    /// The coupling force of the half of (8) (master: what the operator feels), N.
+    #[serde(default)]
+    pub fc2_n: f64,
     /// How late this tick started, us.
     pub lateness_us: f64,
 }
@@ -119,6 +131,9 @@ pub struct ArmReport {
     pub link: common::link::OutageStats,
     /// Ticks at which the law asked for more than `tau_max_nm`.
     pub saturated_ticks: u64,
+    /// Contact with the environment (slave; zeros in free space).
+    #[serde(default)]
+    pub contact: common::environment::ContactStats,
 }
 
 impl ArmRow {
@@ -140,6 +155,10 @@ impl ArmRow {
             ahat2: r.a_hat[1],
             fh1_n: r.f_h_n[0],
             fh2_n: r.f_h_n[1],
+            fe1_n: r.f_env_n[0],
+            fe2_n: r.f_env_n[1],
+            fc1_n: r.f_coupling_n[0],
+            fc2_n: r.f_coupling_n[1],
             lateness_us,
         }
     }
@@ -156,6 +175,8 @@ impl ArmRow {
             tau_nm: Vec2::new(self.tau1_nm, self.tau2_nm),
             a_hat: Vec2::new(self.ahat1, self.ahat2),
             f_h_n: Vec2::new(self.fh1_n, self.fh2_n),
+            f_env_n: Vec2::new(self.fe1_n, self.fe2_n),
+            f_coupling_n: Vec2::new(self.fc1_n, self.fc2_n),
         }
     }
 }
@@ -382,6 +403,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         cpu_time_s: crate::stats::cpu_time_s(),
         link: arm.link_stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
         saturated_ticks: arm.saturated_ticks(),
+        contact: arm.contact(),
     };
     crate::files::write_csv(&args.out.join(format!("{}.csv", side.name())), &rows)?;
     crate::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;

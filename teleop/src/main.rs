@@ -4,6 +4,7 @@
 
 mod bench;
 mod certs;
+mod contact;
 mod output;
 mod paper;
 mod progress;
@@ -48,6 +49,9 @@ enum Command {
     Report(report::ReportArgs),
     /// Reproduce Section 4 of the paper: eight cases, their figures and REPORT.md.
     Paper(paper::PaperArgs),
+    /// The slave in contact with a wall, by gravity mode: five cases, their figures and
+    /// REPORT.md.
+    Contact(contact::ContactArgs),
     /// The master program (what `teleop run` starts; also the `master` binary).
     #[command(hide = true)]
     Master(net::node::NodeArgs),
@@ -69,6 +73,7 @@ fn main() -> ExitCode {
         Command::Healthcheck(args) => run_cmd::healthcheck(args),
         Command::Certs(args) => certs::run(args),
         Command::Paper(args) => paper::run(args),
+        Command::Contact(args) => contact::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Master(args) => {

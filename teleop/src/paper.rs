@@ -92,7 +92,7 @@ pub const CASES: [Case; 8] = [
 ];
 
 /// Settings of our filtered law in the reproduction (as in scenarios/mars.toml).
-const FILTERED: [&str; 4] = [
+pub const FILTERED: [&str; 4] = [
     "slave.controller.gamma=[100.0, 100.0]",
     "slave.controller.lambda=2.0",
     "slave.controller.a_min=[0.0, 0.0]",

@@ -465,6 +465,9 @@ pub fn figures(d: &RunData) -> Result<Vec<Figure>> {
             ],
         )],
     });
+    if !d.scenario.environment.is_empty() {
+        figs.extend(contact_figures(d));
+    }
     let adaptive =
         |m: GravityMode| matches!(m, GravityMode::Adaptive | GravityMode::AdaptiveFiltered);
     let mut est_panels = Vec::new();
@@ -539,6 +542,88 @@ pub fn figures(d: &RunData) -> Result<Vec<Figure>> {
         }
     }
     Ok(figs)
+}
+
+/// With walls: the paths in the plane with the walls drawn, and the contact force against the
+/// force the operator feels.
+fn contact_figures(d: &RunData) -> Vec<Figure> {
+    let r = &d.rows;
+    let walls = d.scenario.environment.walls();
+    // Each wall as a segment across the slave's part of the plane.
+    let (lo, hi) = r.iter().fold(
+        (common::Vec2::repeat(f64::INFINITY), common::Vec2::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), row| (lo.inf(&row.x_s), hi.sup(&row.x_s)),
+    );
+    let centre = (lo + hi) * 0.5;
+    let half = ((hi - lo).norm() * 0.5).max(0.2) + 0.1;
+    let mut path = vec![
+        line("slave x_s", RED, r.iter().map(|r| (r.x_s[0], r.x_s[1])).collect()),
+        with_kind(
+            line("master x_m", BLUE, r.iter().map(|r| (r.x_m[0], r.x_m[1])).collect()),
+            Kind::Thin,
+        ),
+    ];
+    for (i, w) in walls.iter().enumerate() {
+        let tangent = common::Vec2::new(-w.normal[1], w.normal[0]);
+        let foot = w.point_m + tangent * tangent.dot(&(centre - w.point_m));
+        let (a, b) = (foot - tangent * half, foot + tangent * half);
+        path.push(line(
+            &format!("wall {} (normal [{:.2}, {:.2}])", i + 1, w.normal[0], w.normal[1]),
+            GREY,
+            vec![(a[0], a[1]), (b[0], b[1])],
+        ));
+    }
+    let n = walls[0].normal;
+    let ts = &d.scenario.ts;
+    // F_e delayed by the return trip, on the logged grid (zero before t = 0).
+    let fe_delayed: Vec<(f64, f64)> = r
+        .iter()
+        .map(|row| {
+            let t = row.t_s - ts.delay_s(row.t_s);
+            let i = r.partition_point(|x| x.t_s <= t);
+            let fe = if t < 0.0 || i == 0 { common::Vec2::zeros() } else { r[i - 1].f_e };
+            (row.t_s, fe.dot(&n))
+        })
+        .collect();
+    vec![
+        Figure {
+            name: "contact_path".into(),
+            title: title(d, "paths and walls"),
+            panels: vec![Panel {
+                caption: "end-effector paths in the plane".into(),
+                x_label: "x1 (m)".into(),
+                y_label: "x2 (m)".into(),
+                series: path,
+            }],
+        },
+        Figure {
+            name: "contact_forces".into(),
+            title: title(d, "contact force and what the operator feels"),
+            panels: vec![
+                panel(
+                    &format!("along wall 1's normal [{:.2}, {:.2}]", n[0], n[1]),
+                    "force (N)",
+                    vec![
+                        line("F_e . n (the wall on the slave)", RED, series_of(r, |r| r.f_e.dot(&n))),
+                        with_kind(
+                            line("F_e(t - Ts(t)) . n (what the operator should feel)", GREY, fe_delayed),
+                            Kind::Thin,
+                        ),
+                        line("F_m . n (what the operator feels)", BLUE, series_of(r, |r| r.f_m.dot(&n))),
+                    ],
+                ),
+                panel(
+                    "slave penetration into the walls",
+                    "penetration (mm)",
+                    vec![line(
+                        "max over walls of (point - x_s) . n",
+                        PURPLE,
+                        series_of(r, |row| d.scenario.environment.penetration_m(row.x_s) * 1e3),
+                    )],
+                ),
+            ],
+        },
+    ]
 }
 
 fn histogram_figure(d: &RunData, errors_us: &[f64]) -> Figure {

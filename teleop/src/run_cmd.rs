@@ -10,7 +10,8 @@ use anyhow::{bail, Context, Result};
 use channel_emulator::ChannelReport;
 use common::metrics::{max_deviation_m, RunMetrics};
 use common::scenario::Scenario;
-use common::sim::{metrics_from_rows, simulate, DelayModel, TrajectoryRow};
+use common::metrics::metrics_from_rows;
+use common::sim::{simulate, DelayModel, TrajectoryRow};
 use common::channel::ChannelRecord;
 use net::arm_node::{ArmReport, ArmRow};
 use net::files::{read_csv, read_json};
@@ -514,7 +515,7 @@ pub fn summarize(
     let c_rep: ChannelReport = read_json(&dir.join("channel.json"))?;
     let channel: Vec<ChannelRecord> = read_csv(&dir.join("channel.csv"))?;
     let rows = merge(sc, &m_rows, &s_rows)?;
-    let metrics = metrics_from_rows(sc, &rows);
+    let metrics = metrics_from_rows(sc, &rows, s_rep.contact);
     let offline = simulate(sc, DelayModel::Sampled).context("the offline comparison run")?;
     let max_dev = max_deviation_m(
         rows.iter().map(|r| (r.x_m, r.x_s)),

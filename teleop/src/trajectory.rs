@@ -7,15 +7,17 @@ use common::sim::TrajectoryRow;
 use common::Vec2;
 use std::path::Path;
 
-/// Column names, in order. The first 17 are the documented contract; the rest are extras.
-pub const COLUMNS: [&str; 26] = [
+/// Column names, in order. The first 17 are the documented contract; the rest are extras
+/// (`fe1,fe2`: the environment's force on the slave, N; `fm1,fm2`: the coupling force the
+/// master applies to the operator's handle, N).
+pub const COLUMNS: [&str; 30] = [
     "t_s", "xm1", "xm2", "xs1", "xs2", "vm1", "vm2", "vs1", "vs2", "ahat_m1", "ahat_m2", "ahat_s1",
     "ahat_s2", "tm_s", "ts_s", "fh1", "fh2", "xs_at_m1", "xs_at_m2", "xm_at_s1", "xm_at_s2",
-    "tau_m1", "tau_m2", "tau_s1", "tau_s2", "e_norm_m",
+    "tau_m1", "tau_m2", "tau_s1", "tau_s2", "e_norm_m", "fe1", "fe2", "fm1", "fm2",
 ];
 
 /// The values of a row, in column order.
-pub fn fields(r: &TrajectoryRow) -> [f64; 26] {
+pub fn fields(r: &TrajectoryRow) -> [f64; 30] {
     [
         r.t_s,
         r.x_m[0],
@@ -43,6 +45,10 @@ pub fn fields(r: &TrajectoryRow) -> [f64; 26] {
         r.tau_s[0],
         r.tau_s[1],
         (r.x_m - r.x_s).norm(),
+        r.f_e[0],
+        r.f_e[1],
+        r.f_m[0],
+        r.f_m[1],
     ]
 }
 
@@ -69,7 +75,10 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>> {
     let header = r
         .headers()
         .with_context(|| format!("reading the header of {}", path.display()))?;
-    for (i, c) in COLUMNS.iter().enumerate() {
+    // Folders written before the force columns existed have the first 26: read them with
+    // zero forces.
+    let present = if header.len() == 26 { 26 } else { COLUMNS.len() };
+    for (i, c) in COLUMNS.iter().enumerate().take(present) {
         if header.get(i) != Some(*c) {
             anyhow::bail!(
                 "{}: column {} should be {c:?}, found {:?}",
@@ -82,8 +91,8 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>> {
     let mut rows = Vec::new();
     for (line, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{}: row {}", path.display(), line + 2))?;
-        let mut v = [0.0f64; 26];
-        for (i, slot) in v.iter_mut().enumerate() {
+        let mut v = [0.0f64; 30];
+        for (i, slot) in v.iter_mut().enumerate().take(present) {
             let s = rec
                 .get(i)
                 .with_context(|| format!("{}: row {} is short", path.display(), line + 2))?;
@@ -112,6 +121,8 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>> {
             x_m_at_slave: p(19),
             tau_m: p(21),
             tau_s: p(23),
+            f_e: p(26),
+            f_m: p(28),
         });
     }
     Ok(rows)

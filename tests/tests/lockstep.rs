@@ -1,8 +1,9 @@
 //! Lockstep: the three real processes over Zenoh in virtual time reproduce the offline
 //! sampled model bit for bit. For each scenario of the table, `teleop run --clock lockstep`
 //! and `teleop sim --delay-model sampled` write the same `trajectory.csv`, byte for byte, and
-//! the same decision for every sample in `channel.csv`. And a dead or stopped program does not
-//! hang the others.
+//! the same decision for every sample in `channel.csv`, contact with walls included (the
+//! walls live in the slave process's plant). And a dead or stopped program does not hang the
+//! others.
 
 use common::channel::ChannelRecord;
 use std::path::Path;
@@ -40,6 +41,8 @@ const CASES: &[(&str, Option<&str>, &[&str])] = &[
         ],
     ),
     ("adaptive-filtered-moon", Some("scenarios/moon.toml"), &[]),
+    ("contact-ceiling", Some("scenarios/contact.toml"), &[]),
+    ("contact-moon-floor", Some("scenarios/contact-moon.toml"), &[]),
     (
         "zero-delay",
         None,
@@ -90,6 +93,9 @@ fn lockstep_runs_equal_the_offline_sampled_model_bit_for_bit() {
         let b = std::fs::read(sim.join("trajectory.csv")).unwrap();
         assert!(a == b, "{name}: trajectory.csv differs from the offline run's");
         assert_eq!(model_columns(&run), model_columns(&sim), "{name}: channel decisions differ");
+        // The slave process measured the same contact as the offline slave.
+        let off = json(&sim.join("summary.json"));
+        assert_eq!(s["contact"], off["contact"], "{name}: contact figures differ");
         println!("{name}: identical, {:.2} s wall for the whole teleop run", wall.as_secs_f64());
     }
 }

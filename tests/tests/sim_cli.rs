@@ -319,3 +319,59 @@ fn a_torque_limit_is_applied_and_its_saturation_counted() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("slave.controller.tau_max_nm"));
 }
+
+/// The contact scenario: the slave presses into the ceiling, the contact is measured and
+/// passive, the force columns are there and the offline models agree on when contact begins.
+#[test]
+fn the_contact_scenario_touches_measures_and_stays_passive() {
+    for model in ["continuous", "sampled"] {
+        let dir = scratch(&format!("contact-{model}"));
+        assert_success(&teleop(&[
+            "sim",
+            "--scenario",
+            "scenarios/contact.toml",
+            "--delay-model",
+            model,
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        let s = json(&dir.join("summary.json"));
+        let first = num(&s, "contact.first_contact_s");
+        // The hand's target crosses the ceiling, the slave follows Tm later: first contact at
+        // 2.73 s (continuous) in the runs so far.
+        assert!((2.0..4.0).contains(&first), "{model}: first contact {first} s");
+        assert!(num(&s, "contact.time_in_contact_s") > 3.0, "{model}: {}", s["contact"]);
+        let peak = num(&s, "contact.peak_force_n");
+        assert!((5.0..50.0).contains(&peak), "{model}: peak force {peak} N");
+        assert!(num(&s, "contact.wall_work_j") < 0.0, "{model}: the wall gave energy: {}", s["contact"]);
+        // The ceiling is stiff: a millimetre or so, never more than 5 mm.
+        assert!(num(&s, "contact.max_penetration_m") < 0.005);
+        let (h, rows) = csv_numbers(&dir.join("trajectory.csv"));
+        let col = |n: &str| h.iter().position(|c| c == n).unwrap_or_else(|| panic!("no {n}"));
+        let (fe2, xs2) = (col("fe2"), col("xs2"));
+        for r in &rows {
+            // The wall pushes down (its normal) exactly when the slave is above x2 = 0.5 m.
+            assert!(r[fe2] <= 0.0, "a pull: {r:?}");
+            if r[xs2] < 0.5 {
+                assert_eq!(r[fe2], 0.0, "a force off the wall: {r:?}");
+            }
+        }
+        for f in ["contact_path.png", "contact_forces.png"] {
+            assert!(dir.join("plots").join(f).exists(), "{model}: no {f}");
+        }
+    }
+}
+
+#[test]
+fn teleop_contact_writes_its_report() {
+    let dir = scratch("contact-report");
+    let out = teleop(&["contact", "--out", dir.to_str().unwrap()]);
+    assert_success(&out);
+    let text = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| ceiling") || l.starts_with("| floor")).collect();
+    assert_eq!(rows.len(), 5, "{text}");
+    assert!(text.contains("The discrete contact is passive"), "{text}");
+    for id in ["ceiling-known", "moon-floor-adaptive-filtered"] {
+        assert!(dir.join(id).join("plots/contact_forces.png").exists(), "{id}");
+    }
+}

@@ -110,7 +110,7 @@ fn only_the_wire_module_names_the_codec() {
 /// is the one in `scenarios/`, which compose mounts.
 #[test]
 fn the_built_in_paper_scenario_is_the_file() {
-    let built_in = std::fs::read(workspace().join("common/src/paper.toml")).unwrap();
+    let built_in = std::fs::read(workspace().join("common/src/scenario/paper.toml")).unwrap();
     let file = std::fs::read(workspace().join("scenarios/paper.toml")).unwrap();
-    assert!(built_in == file, "common/src/paper.toml and scenarios/paper.toml differ: copy one onto the other");
+    assert!(built_in == file, "common/src/scenario/paper.toml and scenarios/paper.toml differ: copy one onto the other");
 }

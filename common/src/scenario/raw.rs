@@ -1,0 +1,358 @@
+//! The raw schema: what the file says, field for field. Serializable, so that the resolved
+//! scenario can be written next to a run.
+
+use crate::link::OnOutage;
+use serde::{Deserialize, Serialize};
+
+/// The file as written. Serializable so that the resolved scenario can be written next to a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawScenario {
+    /// Run length and step.
+    pub run: RawRun,
+    /// The master side.
+    pub master: RawSide,
+    /// The slave side.
+    pub slave: RawSide,
+    /// `Tm(t)` and `Ts(t)`.
+    pub delay: RawDelays,
+    /// The operator's hand.
+    pub operator: RawOperator,
+    /// Channel emulator options (loss, jitter, reordering, outages); defaults to a perfect
+    /// channel.
+    #[serde(default)]
+    pub channel: RawChannel,
+    /// What the arms do when their input goes silent.
+    #[serde(default)]
+    pub link: RawLink,
+    /// What the slave's end effector can touch (default: free space).
+    #[serde(default, skip_serializing_if = "RawEnvironment::is_empty")]
+    pub environment: RawEnvironment,
+}
+
+/// `[environment]`: the slave's surroundings.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawEnvironment {
+    /// `[[environment.wall]]`: walls the slave's end effector can press into.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub wall: Vec<RawWall>,
+}
+
+impl RawEnvironment {
+    /// Free space.
+    pub fn is_empty(&self) -> bool {
+        self.wall.is_empty()
+    }
+}
+
+/// The contact laws of the scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactLawName {
+    /// `f = k d + b d'`, limited to pushing (the default).
+    #[default]
+    KelvinVoigt,
+    /// `f = k d^p (1 + alpha d')`, limited to pushing.
+    HuntCrossley,
+}
+
+/// `[[environment.wall]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawWall {
+    /// A point on the wall's surface, m.
+    pub point_m: [f64; 2],
+    /// Normal pointing out of the wall into free space (normalised on load; zero is an error).
+    pub normal: [f64; 2],
+    /// Stiffness `k`, N/m (N/m^p for Hunt-Crossley), > 0.
+    pub stiffness_n_m: f64,
+    /// Damping `b`, N s/m, >= 0 (Kelvin-Voigt only; default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub damping_n_s_m: Option<f64>,
+    /// `kelvin-voigt` (default) or `hunt-crossley`.
+    #[serde(default)]
+    pub law: ContactLawName,
+    /// Hunt-Crossley exponent `p`, > 0 (default 1.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exponent: Option<f64>,
+    /// Hunt-Crossley damping `alpha`, s/m, >= 0 (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha_s_m: Option<f64>,
+}
+
+/// `[link]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLink {
+    /// Silence after which an arm declares its input lost, s (default `0.1 + channel.jitter_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timeout_s: Option<f64>,
+    /// What an arm does while its input is lost (default `hold`).
+    #[serde(default)]
+    pub on_outage: OnOutage,
+}
+
+/// `[[channel.outage]]`: a scheduled link outage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawOutage {
+    /// Start, s of simulation time.
+    pub start_s: f64,
+    /// Length, s.
+    pub duration_s: f64,
+    /// Which way: `master_to_slave`, `slave_to_master` or `both`.
+    pub direction: OutageDirection,
+}
+
+/// Direction of a scheduled outage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutageDirection {
+    /// Samples of the master are lost.
+    MasterToSlave,
+    /// Samples of the slave are lost.
+    SlaveToMaster,
+    /// Both.
+    Both,
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRun {
+    /// Scenario name used in titles and folder names (default `"scenario"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Integration and control step, s (0.001 in the paper setup).
+    pub dt_s: f64,
+    /// Log one row every this many steps (default: a row at least every 10 ms).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_every: Option<u32>,
+}
+
+/// `[master]` or `[slave]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSide {
+    /// Initial end-effector position, m (at rest, elbow branch `q2 in (0, pi)`).
+    pub x0_m: [f64; 2],
+    /// The true arm.
+    pub arm: RawArm,
+    /// The controller half.
+    pub controller: RawController,
+}
+
+/// `[<side>.arm]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawArm {
+    /// kg, > 0.
+    pub m1_kg: f64,
+    /// kg, > 0.
+    pub m2_kg: f64,
+    /// m, > 0.
+    pub l1_m: f64,
+    /// m, > 0.
+    pub l2_m: f64,
+    /// m/s^2, >= 0.
+    pub g_m_s2: f64,
+}
+
+/// The gravity modes of the scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GravityMode {
+    /// Exact `G_t` with the arm's true g.
+    Known,
+    /// `Ghat = 0`.
+    None,
+    /// The paper's law (10), transpose corrected.
+    Adaptive,
+    /// Our filtered law with projection (not in the paper).
+    AdaptiveFiltered,
+}
+
+impl GravityMode {
+    /// The name used in the scenario file.
+    pub fn name(self) -> &'static str {
+        match self {
+            GravityMode::Known => "known",
+            GravityMode::None => "none",
+            GravityMode::Adaptive => "adaptive",
+            GravityMode::AdaptiveFiltered => "adaptive-filtered",
+        }
+    }
+}
+
+fn default_gamma() -> [f64; 2] {
+    [0.1, 0.1]
+}
+
+/// `[<side>.controller]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawController {
+    /// Position gain `Km`/`Ks`, N/m, > 0.
+    pub k: f64,
+    /// Damping `Bm`/`Bs`, N s/m, > 0.
+    pub b: f64,
+    /// Gravity mode.
+    pub gravity: GravityMode,
+    /// Diagonal of `Gamma` (default `[0.1, 0.1]`), > 0.
+    #[serde(default = "default_gamma")]
+    pub gamma: [f64; 2],
+    /// Initial estimate `a_hat(0)`, N m (default zero).
+    #[serde(default)]
+    pub a_hat0: [f64; 2],
+    /// Position-error weight of `adaptive-filtered`, 1/s, >= 0 (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda: Option<f64>,
+    /// Projection box lower corner of `adaptive-filtered`, N m (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_min: Option<[f64; 2]>,
+    /// Projection box upper corner of `adaptive-filtered`, N m (required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_max: Option<[f64; 2]>,
+    /// Actuator limit: each joint torque is clamped to `[-tau_max_nm, tau_max_nm]`, N m
+    /// (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau_max_nm: Option<f64>,
+}
+
+/// `[delay]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDelays {
+    /// `Tm(t)`: what a master sample suffers on its way to the slave.
+    pub master_to_slave: RawDelay,
+    /// `Ts(t)`: what a slave sample suffers on its way to the master.
+    pub slave_to_master: RawDelay,
+}
+
+/// `[delay.<direction>]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum RawDelay {
+    /// `T = delay_s`.
+    Constant {
+        /// s, >= 0.
+        delay_s: f64,
+    },
+    /// `T = offset_s + amplitude_s sin(omega_rad_s t + phase_rad)`.
+    Sinusoid {
+        /// s.
+        offset_s: f64,
+        /// s, `|amplitude_s| <= offset_s`.
+        amplitude_s: f64,
+        /// rad/s.
+        omega_rad_s: f64,
+        /// rad (default 0).
+        #[serde(default)]
+        phase_rad: f64,
+    },
+    /// Piecewise-linear `[[t_s, delay_s], ...]`, strictly increasing `t_s`.
+    Trace {
+        /// The points.
+        points: Vec<[f64; 2]>,
+    },
+}
+
+/// `[operator]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum RawOperator {
+    /// No hand.
+    None,
+    /// The notes' default.
+    Rotating {
+        /// N.
+        amplitude_n: f64,
+        /// rad/s.
+        omega_rad_s: f64,
+        /// s.
+        active_s: f64,
+        /// s.
+        ramp_s: f64,
+    },
+    /// Constant force with ramps.
+    Constant {
+        /// N.
+        force_n: [f64; 2],
+        /// s.
+        active_s: f64,
+        /// s (default 0.5).
+        #[serde(default = "default_ramp")]
+        ramp_s: f64,
+    },
+    /// Spring-damper hand pulling toward a target on a circle.
+    Impedance {
+        /// m.
+        center_m: [f64; 2],
+        /// m (default 0: a fixed target).
+        #[serde(default)]
+        radius_m: f64,
+        /// rad/s (default 0).
+        #[serde(default)]
+        omega_rad_s: f64,
+        /// N/m, >= 0.
+        stiffness_n_m: f64,
+        /// N s/m, >= 0.
+        damping_n_s_m: f64,
+    },
+}
+
+fn default_ramp() -> f64 {
+    0.5
+}
+
+/// How the channel emulator may reorder samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reorder {
+    /// A sample is never delivered before one sent earlier in the same direction (jitter that
+    /// would reorder is absorbed by holding the later sample back).
+    #[default]
+    KeepOrder,
+    /// Each sample is delivered at its own due time, in whatever order that gives.
+    Allow,
+}
+
+/// `[channel]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawChannel {
+    /// Probability that a sample is dropped, in `[0, 1)` (default 0).
+    #[serde(default)]
+    pub loss_probability: f64,
+    /// Extra random delay, uniform in `[0, jitter_s]`, s (default 0).
+    #[serde(default)]
+    pub jitter_s: f64,
+    /// Reorder policy (default `keep-order`).
+    #[serde(default)]
+    pub reorder: Reorder,
+    /// Seed of the loss and jitter random stream (default 1).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Scheduled outages: samples sent inside a window are lost.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outage: Vec<RawOutage>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+impl Default for RawChannel {
+    fn default() -> Self {
+        RawChannel {
+            loss_probability: 0.0,
+            jitter_s: 0.0,
+            reorder: Reorder::KeepOrder,
+            seed: default_seed(),
+            outage: Vec::new(),
+        }
+    }
+}

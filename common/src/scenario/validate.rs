@@ -1,0 +1,397 @@
+//! Validation of the raw schema into the typed configuration: every check names its key.
+
+use super::*;
+use crate::arm::{ArmParams, Kinematics};
+use crate::controller::{ControllerHalf, GravityEstimator};
+use crate::delay::DelayProfile;
+use crate::operator::Operator;
+use crate::{Side, Vec2};
+
+impl Scenario {
+    /// Validate raw structs.
+    pub fn from_raw(raw: RawScenario) -> Result<Scenario, ScenarioError> {
+        let run = &raw.run;
+        let duration_s = positive("run.duration_s", run.duration_s)?;
+        let dt_s = positive("run.dt_s", run.dt_s)?;
+        if dt_s > duration_s {
+            return Err(invalid(
+                "run.dt_s",
+                format!("must not exceed run.duration_s = {duration_s}, got {dt_s}"),
+            ));
+        }
+        let steps = (duration_s / dt_s).round() as u64;
+        let log_every = match run.log_every {
+            Some(0) => return Err(invalid("run.log_every", "must be >= 1, got 0")),
+            Some(n) => n as u64,
+            // A row at least every 10 ms.
+            None => ((0.01 / dt_s).floor() as u64).max(1),
+        };
+        let master = side_config(Side::Master, &raw.master)?;
+        let slave = side_config(Side::Slave, &raw.slave)?;
+        let tm = delay_profile("delay.master_to_slave", &raw.delay.master_to_slave)?;
+        let ts = delay_profile("delay.slave_to_master", &raw.delay.slave_to_master)?;
+        let operator = operator(&raw.operator)?;
+        let environment = environment(&raw.environment, &slave)?;
+        let channel = channel(&raw.channel)?;
+        let timeout_s = match raw.link.timeout_s {
+            Some(t) => positive("link.timeout_s", t)?,
+            None => 0.1 + channel.jitter_s,
+        };
+        let link = LinkConfig {
+            timeout_s,
+            on_outage: raw.link.on_outage,
+        };
+        Ok(Scenario {
+            name: run.name.clone().unwrap_or_else(|| "scenario".into()),
+            duration_s,
+            dt_s,
+            steps,
+            log_every,
+            master,
+            slave,
+            tm,
+            ts,
+            operator,
+            environment,
+            channel,
+            link,
+            raw,
+        })
+    }
+
+}
+
+fn finite(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be finite, got {v}")))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    finite(key, v)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be > 0, got {v}")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    finite(key, v)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, format!("must be >= 0, got {v}")))
+    }
+}
+
+fn vec2(key: &str, v: [f64; 2]) -> Result<Vec2, ScenarioError> {
+    if v.iter().all(|c| c.is_finite()) {
+        Ok(Vec2::new(v[0], v[1]))
+    } else {
+        Err(invalid(key, format!("must be finite, got {v:?}")))
+    }
+}
+
+fn side_config(side: Side, raw: &RawSide) -> Result<SideConfig, ScenarioError> {
+    let p = side.name();
+    let arm = ArmParams {
+        m1_kg: positive(&format!("{p}.arm.m1_kg"), raw.arm.m1_kg)?,
+        m2_kg: positive(&format!("{p}.arm.m2_kg"), raw.arm.m2_kg)?,
+        l1_m: positive(&format!("{p}.arm.l1_m"), raw.arm.l1_m)?,
+        l2_m: positive(&format!("{p}.arm.l2_m"), raw.arm.l2_m)?,
+        g_m_s2: non_negative(&format!("{p}.arm.g_m_s2"), raw.arm.g_m_s2)?,
+    };
+    let x0_m = vec2(&format!("{p}.x0_m"), raw.x0_m)?;
+    let kinematics: Kinematics = arm.kinematics();
+    let q0_rad = kinematics
+        .inverse(x0_m)
+        .map_err(|e| invalid(format!("{p}.x0_m"), format!("{e}, got {:?}", raw.x0_m)))?;
+    let c = &raw.controller;
+    let k = positive(&format!("{p}.controller.k"), c.k)?;
+    let b = positive(&format!("{p}.controller.b"), c.b)?;
+    let gamma_key = format!("{p}.controller.gamma");
+    let gamma = vec2(&gamma_key, c.gamma)?;
+    let a_hat0 = vec2(&format!("{p}.controller.a_hat0"), c.a_hat0)?;
+    let adaptive = matches!(
+        c.gravity,
+        GravityMode::Adaptive | GravityMode::AdaptiveFiltered
+    );
+    if adaptive && gamma.iter().any(|g| *g <= 0.0) {
+        return Err(invalid(
+            &gamma_key,
+            format!("must be > 0 in every component, got {:?}", c.gamma),
+        ));
+    }
+    let gravity = match c.gravity {
+        GravityMode::Known => GravityEstimator::Known {
+            a_true: arm.gravity_params(),
+        },
+        GravityMode::None => GravityEstimator::None,
+        GravityMode::Adaptive => GravityEstimator::Adaptive { gamma },
+        GravityMode::AdaptiveFiltered => {
+            let need = |name: &str| {
+                invalid(
+                    format!("{p}.controller.{name}"),
+                    "required when gravity = \"adaptive-filtered\"",
+                )
+            };
+            let lambda = non_negative(
+                &format!("{p}.controller.lambda"),
+                c.lambda.ok_or_else(|| need("lambda"))?,
+            )?;
+            let a_min = vec2(
+                &format!("{p}.controller.a_min"),
+                c.a_min.ok_or_else(|| need("a_min"))?,
+            )?;
+            let a_max = vec2(
+                &format!("{p}.controller.a_max"),
+                c.a_max.ok_or_else(|| need("a_max"))?,
+            )?;
+            if (0..2).any(|i| a_min[i] > a_max[i]) {
+                return Err(invalid(
+                    format!("{p}.controller.a_max"),
+                    format!(
+                        "must be >= a_min = {:?} in every component, got {:?}",
+                        c.a_min.unwrap_or_default(),
+                        c.a_max.unwrap_or_default()
+                    ),
+                ));
+            }
+            GravityEstimator::AdaptiveFiltered {
+                gamma,
+                lambda,
+                a_min,
+                a_max,
+            }
+        }
+    };
+    let tau_max_nm = match c.tau_max_nm {
+        Some(t) => Some(positive(&format!("{p}.controller.tau_max_nm"), t)?),
+        None => None,
+    };
+    Ok(SideConfig {
+        side,
+        x0_m,
+        q0_rad,
+        arm,
+        controller: ControllerHalf {
+            side,
+            kinematics,
+            k,
+            b,
+            gravity,
+            tau_max_nm,
+        },
+        gravity_mode: c.gravity,
+        a_hat0,
+    })
+}
+
+fn delay_profile(key: &str, raw: &RawDelay) -> Result<DelayProfile, ScenarioError> {
+    Ok(match *raw {
+        RawDelay::Constant { delay_s } => DelayProfile::Constant {
+            delay_s: non_negative(&format!("{key}.delay_s"), delay_s)?,
+        },
+        RawDelay::Sinusoid {
+            offset_s,
+            amplitude_s,
+            omega_rad_s,
+            phase_rad,
+        } => {
+            let offset_s = non_negative(&format!("{key}.offset_s"), offset_s)?;
+            let amplitude_s = finite(&format!("{key}.amplitude_s"), amplitude_s)?;
+            if amplitude_s.abs() > offset_s {
+                return Err(invalid(
+                    format!("{key}.amplitude_s"),
+                    format!("|amplitude_s| must not exceed offset_s = {offset_s} (a delay is never negative), got {amplitude_s}"),
+                ));
+            }
+            DelayProfile::Sinusoid {
+                offset_s,
+                amplitude_s,
+                omega_rad_s: finite(&format!("{key}.omega_rad_s"), omega_rad_s)?,
+                phase_rad: finite(&format!("{key}.phase_rad"), phase_rad)?,
+            }
+        }
+        RawDelay::Trace { ref points } => {
+            let pkey = format!("{key}.points");
+            if points.is_empty() {
+                return Err(invalid(&pkey, "needs at least one [t_s, delay_s] point"));
+            }
+            let mut out = Vec::with_capacity(points.len());
+            for (i, p) in points.iter().enumerate() {
+                let t = finite(&format!("{pkey}[{i}][0]"), p[0])?;
+                let d = non_negative(&format!("{pkey}[{i}][1]"), p[1])?;
+                if let Some(&(prev, _)) = out.last() {
+                    if t <= prev {
+                        return Err(invalid(
+                            format!("{pkey}[{i}][0]"),
+                            format!("times must increase strictly, got {t} after {prev}"),
+                        ));
+                    }
+                }
+                out.push((t, d));
+            }
+            DelayProfile::Trace { points: out }
+        }
+    })
+}
+
+fn operator(raw: &RawOperator) -> Result<Operator, ScenarioError> {
+    let window = |active_s: f64, ramp_s: f64| -> Result<(f64, f64), ScenarioError> {
+        let active_s = non_negative("operator.active_s", active_s)?;
+        let ramp_s = non_negative("operator.ramp_s", ramp_s)?;
+        if 2.0 * ramp_s > active_s {
+            return Err(invalid(
+                "operator.ramp_s",
+                format!("two ramps must fit in operator.active_s = {active_s}, got {ramp_s}"),
+            ));
+        }
+        Ok((active_s, ramp_s))
+    };
+    Ok(match *raw {
+        RawOperator::None => Operator::None,
+        RawOperator::Rotating {
+            amplitude_n,
+            omega_rad_s,
+            active_s,
+            ramp_s,
+        } => {
+            let (active_s, ramp_s) = window(active_s, ramp_s)?;
+            Operator::Rotating {
+                amplitude_n: finite("operator.amplitude_n", amplitude_n)?,
+                omega_rad_s: finite("operator.omega_rad_s", omega_rad_s)?,
+                active_s,
+                ramp_s,
+            }
+        }
+        RawOperator::Constant {
+            force_n,
+            active_s,
+            ramp_s,
+        } => {
+            let (active_s, ramp_s) = window(active_s, ramp_s)?;
+            Operator::Constant {
+                force_n: vec2("operator.force_n", force_n)?,
+                active_s,
+                ramp_s,
+            }
+        }
+        RawOperator::Impedance {
+            center_m,
+            radius_m,
+            omega_rad_s,
+            stiffness_n_m,
+            damping_n_s_m,
+        } => Operator::Impedance {
+            center_m: vec2("operator.center_m", center_m)?,
+            radius_m: non_negative("operator.radius_m", radius_m)?,
+            omega_rad_s: finite("operator.omega_rad_s", omega_rad_s)?,
+            stiffness_n_m: non_negative("operator.stiffness_n_m", stiffness_n_m)?,
+            damping_n_s_m: non_negative("operator.damping_n_s_m", damping_n_s_m)?,
+        },
+    })
+}
+
+fn channel(raw: &RawChannel) -> Result<ChannelConfig, ScenarioError> {
+    let p = finite("channel.loss_probability", raw.loss_probability)?;
+    if !(0.0..1.0).contains(&p) {
+        return Err(invalid(
+            "channel.loss_probability",
+            format!("must be in [0, 1), got {p}"),
+        ));
+    }
+    let mut outages = Vec::with_capacity(raw.outage.len());
+    for (i, o) in raw.outage.iter().enumerate() {
+        let start_s = non_negative(&format!("channel.outage[{i}].start_s"), o.start_s)?;
+        let duration_s = positive(&format!("channel.outage[{i}].duration_s"), o.duration_s)?;
+        outages.push(Outage {
+            from: match o.direction {
+                OutageDirection::MasterToSlave => Some(Side::Master),
+                OutageDirection::SlaveToMaster => Some(Side::Slave),
+                OutageDirection::Both => None,
+            },
+            start_s,
+            end_s: start_s + duration_s,
+        });
+    }
+    Ok(ChannelConfig {
+        loss_probability: p,
+        jitter_s: non_negative("channel.jitter_s", raw.jitter_s)?,
+        reorder: raw.reorder,
+        seed: raw.seed,
+        outages,
+    })
+}
+
+fn environment(raw: &RawEnvironment, slave: &SideConfig) -> Result<Environment, ScenarioError> {
+    use crate::environment::{ContactLaw, Wall};
+    let mut walls = Vec::with_capacity(raw.wall.len());
+    for (i, w) in raw.wall.iter().enumerate() {
+        let key = |k: &str| format!("environment.wall[{i}].{k}");
+        let point_m = vec2(&key("point_m"), w.point_m)?;
+        let n = vec2(&key("normal"), w.normal)?;
+        let len = n.norm();
+        if !(len.is_finite() && len > 1e-12) {
+            return Err(invalid(
+                key("normal"),
+                format!("must be a non-zero vector, got {:?}", w.normal),
+            ));
+        }
+        let normal = n / len;
+        let stiffness = positive(&key("stiffness_n_m"), w.stiffness_n_m)?;
+        let only_hc = |k: &str, given: bool| -> Result<(), ScenarioError> {
+            if given {
+                Err(invalid(key(k), "only for law = \"hunt-crossley\""))
+            } else {
+                Ok(())
+            }
+        };
+        let law = match w.law {
+            ContactLawName::KelvinVoigt => {
+                only_hc("exponent", w.exponent.is_some())?;
+                only_hc("alpha_s_m", w.alpha_s_m.is_some())?;
+                ContactLaw::KelvinVoigt {
+                    stiffness_n_m: stiffness,
+                    damping_n_s_m: non_negative(
+                        &key("damping_n_s_m"),
+                        w.damping_n_s_m.unwrap_or(0.0),
+                    )?,
+                }
+            }
+            ContactLawName::HuntCrossley => {
+                if w.damping_n_s_m.is_some() {
+                    return Err(invalid(
+                        key("damping_n_s_m"),
+                        "not for law = \"hunt-crossley\": its damping is alpha_s_m",
+                    ));
+                }
+                ContactLaw::HuntCrossley {
+                    stiffness,
+                    exponent: positive(&key("exponent"), w.exponent.unwrap_or(1.5))?,
+                    alpha_s_m: non_negative(&key("alpha_s_m"), w.alpha_s_m.unwrap_or(0.0))?,
+                }
+            }
+        };
+        let wall = Wall {
+            point_m,
+            normal,
+            law,
+        };
+        let d = wall.penetration_m(slave.x0_m);
+        if d > 0.0 {
+            return Err(invalid(
+                key("point_m"),
+                format!(
+                    "the slave starts inside this wall ({d:.4} m deep at slave.x0_m = [{}, {}])",
+                    slave.x0_m[0], slave.x0_m[1]
+                ),
+            ));
+        }
+        walls.push(wall);
+    }
+    Ok(Environment::new(walls))
+}
