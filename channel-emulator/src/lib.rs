@@ -144,9 +144,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
             + Duration::from_nanos(start::START_MARGIN_NS)
             + Duration::from_secs_f64(
                 sc.duration_s
-                    + sc.tm.upper_bound_s()
-                    + sc.ts.upper_bound_s()
-                    + sc.channel.jitter_s
+                    + [Side::Master, Side::Slave]
+                        .map(|s| common::channel::ChannelModel::new(&sc, s).max_delay_s())
+                        .iter()
+                        .fold(0.0f64, |a, b| a.max(b.min(3600.0)))
                     + 10.0,
             )
     });
@@ -243,7 +244,9 @@ pub fn run(args: NodeArgs) -> Result<()> {
     let mut relay = shared.relay.lock().expect("relay lock");
     // Whatever is still queued was never published: its row says so.
     while let Some((_, _, q)) = relay.line.pop_due(f64::INFINITY) {
-        relay.log.record(q.from, &q.record);
+        if let Some(r) = &q.record {
+            relay.log.record(q.from, r);
+        }
     }
     let rejected = relay
         .rejected

@@ -2,7 +2,7 @@
 //! relayed, and what is checked when a sample arrives.
 
 use crate::report::ChannelLog;
-use common::channel::{ChannelModel, ChannelRecord, Fate};
+use common::channel::{ChannelModel, ChannelRecord};
 use common::delay::DelayLine;
 use common::scenario::Scenario;
 use common::Side;
@@ -23,10 +23,10 @@ pub struct Queued {
     /// When to publish it, ns since the Unix epoch (`epoch + due - lead`, or its arrival if
     /// that is later; 0 in lockstep: at once).
     pub publish_unix_ns: u64,
-    /// The encoded [`DeliveryMsg`].
+    /// The encoded [`DeliveryMsg`] (with a bit flipped, for a corrupted copy).
     pub payload: Vec<u8>,
-    /// Its `channel.csv` row, completed when it is published.
-    pub record: ChannelRecord,
+    /// The sample's `channel.csv` row, with its first copy, completed when that is published.
+    pub record: Option<ChannelRecord>,
 }
 
 /// One input stream: `master`, `slave`, or a load test's `master-7`.
@@ -241,35 +241,58 @@ impl Relay {
         self.log.received(from);
         let d = s.model.decide(msg.seq, msg.t_send_s);
         let record = ChannelRecord::of(from, msg.seq, msg.t_send_s, &d, sc.duration_s);
-        let (Some(due_s), Fate::Delivered) = (d.due_s, record.fate) else {
-            // Lost, or due after the run's end: final now, nothing to relay.
+        // The copies to relay: the first (corrupted or not: a corrupted copy is relayed with a
+        // flipped bit, and the receiver's checksum rejects it) and the duplicate, each only if
+        // due within the run.
+        let end_s = sc.duration_s;
+        let copies: Vec<(f64, bool)> = d
+            .due_s
+            .map(|due| (due, d.corrupted))
+            .into_iter()
+            .chain(d.duplicate_due_s.map(|due| (due, false)))
+            .filter(|(due, _)| common::tick::released_by(*due, end_s))
+            .collect();
+        if copies.is_empty() {
+            // Lost, corrupted beyond use, or due after the run's end: final now.
             self.log.record(from, &record);
             return false;
-        };
-        let due_unix_ns = self.epoch_unix_ns + (due_s * 1e9).round() as u64;
+        }
         let out_key = s.out_key.clone();
-        // Real time: the lead before the due instant, or now if the delay is shorter.
-        let publish_unix_ns = if self.lockstep {
-            0
-        } else {
-            due_unix_ns.saturating_sub(self.lead_ns).max(arrival_unix_ns)
-        };
         let seq = msg.seq;
-        let payload = encode(&DeliveryMsg { state: msg, due_s });
-        self.line.push(
-            due_s,
-            seq,
-            Queued {
-                from,
-                out_key,
-                publish_unix_ns,
-                payload,
-                record: ChannelRecord {
-                    due_unix_ns: Some(due_unix_ns),
-                    ..record
+        let mut record = Some(record);
+        for (due_s, corrupted) in copies {
+            let due_unix_ns = self.epoch_unix_ns + (due_s * 1e9).round() as u64;
+            // Real time: the lead before the due instant, or now if the delay is shorter.
+            let publish_unix_ns = if self.lockstep {
+                0
+            } else {
+                due_unix_ns.saturating_sub(self.lead_ns).max(arrival_unix_ns)
+            };
+            let mut payload = encode(&DeliveryMsg {
+                state: msg.clone(),
+                due_s,
+            });
+            if corrupted {
+                let bit = (d.corrupt_bit_draw % (payload.len() as u64 * 8)) as usize;
+                payload[bit / 8] ^= 1 << (bit % 8);
+                self.log.corrupted_copy(from);
+            }
+            self.line.push(
+                due_s,
+                seq,
+                Queued {
+                    from,
+                    out_key: out_key.clone(),
+                    publish_unix_ns,
+                    payload,
+                    // The sample's row goes with its first copy.
+                    record: record.take().map(|r| ChannelRecord {
+                        due_unix_ns: Some(due_unix_ns),
+                        ..r
+                    }),
                 },
-            },
-        );
+            );
+        }
         true
     }
 }

@@ -23,6 +23,24 @@ pub struct DirectionReport {
     pub lost_random: u64,
     /// Samples lost to a scheduled outage.
     pub lost_outage: u64,
+    /// Samples dropped at a full queue (`limit_packets`).
+    #[serde(default)]
+    pub lost_queue: u64,
+    /// Samples a per-packet trace records as lost.
+    #[serde(default)]
+    pub lost_trace: u64,
+    /// Samples whose only copy was corrupted.
+    #[serde(default)]
+    pub corrupted: u64,
+    /// Samples the channel sent twice.
+    #[serde(default)]
+    pub duplicated: u64,
+    /// Copies relayed with a flipped bit (the receiver must reject each).
+    #[serde(default)]
+    pub corrupted_copies_relayed: u64,
+    /// Copies published, duplicates and corrupted ones included.
+    #[serde(default)]
+    pub copies_published: u64,
     /// Samples due after the run's end (fate `in-flight`).
     pub in_flight: u64,
     /// Delivered samples still queued, unpublished, when the emulator stopped.
@@ -98,6 +116,16 @@ impl ChannelLog {
         self.dirs[index(from)].report.samples += 1;
     }
 
+    /// A copy with a flipped bit is about to be relayed.
+    pub fn corrupted_copy(&mut self, from: Side) {
+        self.dirs[index(from)].report.corrupted_copies_relayed += 1;
+    }
+
+    /// A copy was published.
+    pub fn copy_published(&mut self, from: Side) {
+        self.dirs[index(from)].report.copies_published += 1;
+    }
+
     /// A sample's fate is final: count it and write its row.
     pub fn record(&mut self, from: Side, r: &ChannelRecord) {
         let d = &mut self.dirs[index(from)];
@@ -112,8 +140,12 @@ impl ChannelLog {
             }
             Fate::LostRandom => d.report.lost_random += 1,
             Fate::LostOutage => d.report.lost_outage += 1,
+            Fate::LostQueue => d.report.lost_queue += 1,
+            Fate::LostTrace => d.report.lost_trace += 1,
+            Fate::Corrupted => d.report.corrupted += 1,
             Fate::InFlight => d.report.in_flight += 1,
         }
+        d.report.duplicated += r.duplicate_due_s.is_some() as u64;
         if let Some(e) = r.error_us {
             d.errors_us.push(e);
         }

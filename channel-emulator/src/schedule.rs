@@ -82,15 +82,18 @@ pub fn real_time(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, f
             relay = shared.wake.wait_timeout(relay, wait).expect("relay lock").0;
             continue;
         }
-        let (_, _, mut item) = relay.line.pop_due(f64::INFINITY).expect("non-empty");
+        let (_, _, item) = relay.line.pop_due(f64::INFINITY).expect("non-empty");
         drop(relay);
         clock.sleep_until(item.publish_unix_ns);
         publishers.put(&item.out_key, item.payload);
         let published = clock.now_unix_ns();
-        item.record.published_unix_ns = Some(published);
-        item.record.error_us = Some((published as f64 - item.publish_unix_ns as f64) * 1e-3);
         relay = shared.relay.lock().expect("relay lock");
-        relay.log.record(item.from, &item.record);
+        relay.log.copy_published(item.from);
+        if let Some(mut r) = item.record {
+            r.published_unix_ns = Some(published);
+            r.error_us = Some((published as f64 - item.publish_unix_ns as f64) * 1e-3);
+            relay.log.record(item.from, &r);
+        }
     }
 }
 
@@ -138,10 +141,14 @@ pub fn lockstep(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, fi
         relay.grants_sent += grants.len() as u64;
         drop(relay);
         let mut done = Vec::with_capacity(items.len());
-        for mut item in items {
+        let mut copies = Vec::with_capacity(items.len());
+        for item in items {
             publishers.put(&item.out_key, item.payload);
-            item.record.published_unix_ns = Some(clock.now_unix_ns());
-            done.push((item.from, item.record));
+            copies.push(item.from);
+            if let Some(mut r) = item.record {
+                r.published_unix_ns = Some(clock.now_unix_ns());
+                done.push((item.from, r));
+            }
         }
         for (k, ticks) in grants {
             let msg = GrantMsg {
@@ -151,6 +158,9 @@ pub fn lockstep(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, fi
             publishers.put(&keys[k], encode(&msg));
         }
         relay = shared.relay.lock().expect("relay lock");
+        for from in copies {
+            relay.log.copy_published(from);
+        }
         for (from, r) in &done {
             relay.log.record(*from, r);
         }

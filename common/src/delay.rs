@@ -29,6 +29,17 @@ pub enum DelayProfile {
         /// The points `(t_s, delay_s)`.
         points: Vec<(f64, f64)>,
     },
+    /// A recorded delay per sample, replayed in order and looping (Link'Em's per-packet delay
+    /// files): sample `seq` suffers `delays_s[seq mod n]`. As a function of time (the
+    /// continuous model), `T(t)` is the delay of the sample sent at the tick of `t`.
+    PerPacket {
+        /// One delay per sample, s (a lost sample's slot holds the delay before it).
+        delays_s: std::sync::Arc<[f64]>,
+        /// Which samples the trace records as lost (empty: none).
+        lost: std::sync::Arc<[bool]>,
+        /// The sender's step, s.
+        dt_s: f64,
+    },
 }
 
 impl DelayProfile {
@@ -44,6 +55,32 @@ impl DelayProfile {
                 phase_rad,
             } => offset_s + amplitude_s * crate::trig::sin(omega_rad_s * t_s + phase_rad),
             DelayProfile::Trace { points } => interpolate(points, t_s),
+            DelayProfile::PerPacket { delays_s, dt_s, .. } => {
+                delays_s[((t_s / dt_s).round().max(0.0) as usize) % delays_s.len()]
+            }
+        }
+    }
+
+    /// Does a per-packet trace record sample `seq` as lost?
+    #[inline]
+    pub fn lost_in_trace(&self, seq: u64) -> bool {
+        match self {
+            DelayProfile::PerPacket { lost, .. } if !lost.is_empty() => {
+                lost[(seq % lost.len() as u64) as usize]
+            }
+            _ => false,
+        }
+    }
+
+    /// The delay of sample `seq`, sent at `t_send_s`, s: `T(t_send)`, or the sample's own
+    /// delay for a per-packet trace.
+    #[inline]
+    pub fn delay_of(&self, seq: u64, t_send_s: f64) -> f64 {
+        match self {
+            DelayProfile::PerPacket { delays_s, .. } => {
+                delays_s[(seq % delays_s.len() as u64) as usize]
+            }
+            _ => self.delay_s(t_send_s),
         }
     }
 
@@ -59,6 +96,9 @@ impl DelayProfile {
             DelayProfile::Trace { points } => {
                 points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min)
             }
+            DelayProfile::PerPacket { delays_s, .. } => {
+                delays_s.iter().copied().fold(f64::INFINITY, f64::min)
+            }
         }
     }
 
@@ -72,6 +112,7 @@ impl DelayProfile {
                 ..
             } => offset_s + amplitude_s.abs(),
             DelayProfile::Trace { points } => points.iter().map(|p| p.1).fold(0.0, f64::max),
+            DelayProfile::PerPacket { delays_s, .. } => delays_s.iter().copied().fold(0.0, f64::max),
         }
     }
 }

@@ -109,14 +109,17 @@ impl StabilityCondition {
     }
 
     /// Evaluate (11) for a scenario.
+    /// The condition for a scenario, with the delay bounds of its channel: the profile's plus
+    /// the jitter's and the rate queue's (Assumption 3 bounds the delay a sample suffers).
     pub fn of(s: &Scenario) -> Self {
+        let bound = |from| crate::channel::ChannelModel::new(s, from).max_delay_s();
         Self::evaluate(
             s.master.controller.k,
             s.master.controller.b,
             s.slave.controller.k,
             s.slave.controller.b,
-            s.tm.upper_bound_s(),
-            s.ts.upper_bound_s(),
+            bound(crate::Side::Master),
+            bound(crate::Side::Slave),
         )
     }
 }

@@ -11,7 +11,7 @@
 //!
 //! Before t = 0 a delayed signal equals the sender's initial position.
 
-use crate::channel::{ChannelModel, ChannelRecord, Fate};
+use crate::channel::{ChannelModel, ChannelRecord};
 use crate::environment::{ContactMeter, ContactStats};
 use crate::metrics::{metrics_from_rows, Faults, RunMetrics};
 use crate::rk4;
@@ -186,8 +186,10 @@ fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, ContactSta
             (&ps, &mut s_to_m, &mut to_master),
         ] {
             let d = model.decide(p.seq, p.t_send_s);
-            if let Some(due_s) = d.due_s {
-                if d.fate(sc.duration_s) == Fate::Delivered {
+            // Every intact copy due within the run reaches the receiver (a corrupted one is
+            // rejected there, so it is not handed over at all).
+            for due_s in d.intact_dues() {
+                if crate::tick::released_by(due_s, sc.duration_s) {
                     rx.push(due_s, p.seq, p.x_m);
                 }
             }

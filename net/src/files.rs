@@ -111,6 +111,8 @@ mod tests {
                 jitter_s: 0.0,
                 due_s: Some(0.103),
                 fate: common::channel::Fate::Delivered,
+                duplicate_due_s: Some(0.2),
+                corrupted: 1,
                 due_unix_ns: None,
                 published_unix_ns: Some(7),
                 error_us: None,

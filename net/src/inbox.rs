@@ -190,7 +190,7 @@ mod tests {
     use super::*;
     use crate::wire::{encode, DeliveryMsg, GrantMsg, StateMsg};
     use common::delay::DelayProfile;
-    use common::scenario::{ChannelConfig, Reorder};
+    use common::channel::DirectionConfig;
     use common::Side;
 
     fn msg(session: &str, seq: u64, x: f64, delay_s: f64) -> Vec<u8> {
@@ -212,13 +212,8 @@ mod tests {
         ChannelModel::with(
             Side::Master,
             DelayProfile::Constant { delay_s: 0.1 },
-            ChannelConfig {
-                loss_probability: 0.0,
-                jitter_s: 0.0,
-                reorder: Reorder::KeepOrder,
-                seed: 1,
-                outages: Vec::new(),
-            },
+            DirectionConfig::default(),
+            Vec::new(),
         )
     }
 

@@ -46,7 +46,16 @@ impl ScenarioArgs {
             ),
             None => (PAPER_TOML.to_string(), "built-in paper".to_string()),
         };
-        let scenario = Scenario::from_toml_str(&text, &self.set)
+        // Files a scenario names (trace files) are relative to it.
+        let base = self
+            .scenario
+            .as_ref()
+            .and_then(|p| p.parent().map(|d| d.to_path_buf()))
+            .unwrap_or_default();
+        let mut read = |name: &str| {
+            std::fs::read_to_string(base.join(name)).map_err(|e| format!("{}: {e}", base.join(name).display()))
+        };
+        let scenario = Scenario::from_toml_str_reading(&text, &self.set, &mut read)
             .with_context(|| format!("scenario {source}"))?;
         Ok(LoadedScenario::new(scenario, source))
     }

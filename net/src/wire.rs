@@ -273,8 +273,13 @@ impl WireMessage for ReceivedMsg {
 /// Frame `body` as a message of `kind`: header, body, checksum. [`encode`] uses it; tests use
 /// it to build frames whose checksum is right but whose body is not.
 pub fn seal(kind: u8, body: &[u8]) -> Vec<u8> {
+    seal_as(WIRE_VERSION, kind, body)
+}
+
+/// [`seal`] with another version byte (what a program of another version would send).
+pub fn seal_as(version: u8, kind: u8, body: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(2 + body.len() + CRC_BYTES);
-    out.extend_from_slice(&[WIRE_VERSION, kind]);
+    out.extend_from_slice(&[version, kind]);
     out.extend_from_slice(body);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
@@ -288,23 +293,27 @@ pub fn encode<M: WireMessage>(msg: &M) -> Vec<u8> {
     seal(M::KIND, &body)
 }
 
-/// Decode and validate a message.
+/// Decode and validate a message. The checksum comes first: a frame damaged anywhere, its
+/// header included, is `checksum`; `version` and `kind` are for intact frames of another
+/// program.
 pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
-    let (&version, rest) = bytes.split_first().ok_or(DecodeError::Empty)?;
+    if bytes.is_empty() {
+        return Err(DecodeError::Empty);
+    }
+    if bytes.len() < 2 + CRC_BYTES {
+        return Err(DecodeError::Malformed);
+    }
+    let (framed, crc) = bytes.split_at(bytes.len() - CRC_BYTES);
+    let crc = u32::from_le_bytes(crc.try_into().map_err(|_| DecodeError::Malformed)?);
+    if crc32fast::hash(framed) != crc {
+        return Err(DecodeError::Checksum);
+    }
+    let (version, kind, body) = (framed[0], framed[1], &framed[2..]);
     if version != WIRE_VERSION {
         return Err(DecodeError::Version(version));
     }
-    let (&kind, rest) = rest.split_first().ok_or(DecodeError::Kind(0, M::KIND))?;
     if kind != M::KIND {
         return Err(DecodeError::Kind(kind, M::KIND));
-    }
-    if rest.len() < CRC_BYTES {
-        return Err(DecodeError::Malformed);
-    }
-    let (body, crc) = rest.split_at(rest.len() - CRC_BYTES);
-    let crc = u32::from_le_bytes(crc.try_into().map_err(|_| DecodeError::Malformed)?);
-    if crc32fast::hash(&bytes[..bytes.len() - CRC_BYTES]) != crc {
-        return Err(DecodeError::Checksum);
     }
     let (msg, used): (M, usize) =
         bincode::serde::decode_from_slice(body, config()).map_err(|_| DecodeError::Malformed)?;
@@ -357,7 +366,13 @@ mod tests {
         assert_eq!(decode::<StateMsg>(&[]), Err(DecodeError::Empty));
         let mut v = good.clone();
         v[0] = 9;
-        assert_eq!(decode::<StateMsg>(&v), Err(DecodeError::Version(9)));
+        // A damaged header is damage, not another version.
+        assert_eq!(decode::<StateMsg>(&v), Err(DecodeError::Checksum));
+        let b = body(&sample());
+        assert_eq!(
+            decode::<StateMsg>(&seal_as(9, StateMsg::KIND, &b)),
+            Err(DecodeError::Version(9))
+        );
         assert_eq!(decode::<StartMsg>(&good), Err(DecodeError::Kind(1, 2)));
         assert_eq!(
             decode::<StateMsg>(&good[..good.len() - 3]),
@@ -365,7 +380,6 @@ mod tests {
         );
         assert_eq!(decode::<StateMsg>(&good[..6]), Err(DecodeError::Checksum));
         assert_eq!(decode::<StateMsg>(&good[..3]), Err(DecodeError::Malformed));
-        let b = body(&sample());
         assert_eq!(
             decode::<StateMsg>(&seal(StateMsg::KIND, &b[..b.len() - 3])),
             Err(DecodeError::Malformed)

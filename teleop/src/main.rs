@@ -4,6 +4,7 @@
 
 mod bench;
 mod certs;
+mod channel_cmd;
 mod contact;
 mod output;
 mod paper;
@@ -40,6 +41,9 @@ enum Command {
     /// Merge the logs of a distributed run started by hand (three terminals, compose) into
     /// trajectory.csv, summary.json and figures.
     Collect(run_cmd::CollectArgs),
+    /// The channel model's tools: record a run's applied delays as trace files, run the
+    /// space-link presets.
+    Channel(channel_cmd::ChannelArgs),
     /// Make a CA and one certificate per program for the secure mode (`--tls DIR`).
     Certs(certs::CertsArgs),
     /// Succeed if an address accepts TCP connections (compose healthchecks).
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Command::Collect(args) => run_cmd::collect(args),
         Command::Healthcheck(args) => run_cmd::healthcheck(args),
         Command::Certs(args) => certs::run(args),
+        Command::Channel(args) => channel_cmd::run(args),
         Command::Paper(args) => paper::run(args),
         Command::Contact(args) => contact::run(args),
         Command::Sweep(args) => sweep::run(args),

@@ -439,6 +439,7 @@ pub fn figures(d: &RunData) -> Result<Vec<Figure>> {
             ));
         }
         errors_us = records.iter().filter_map(|c| c.error_us).collect();
+        figs.extend(jitter_figure(d, &records));
     }
     figs.push(Figure {
         name: "delays".into(),
@@ -624,6 +625,76 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
             ],
         },
     ]
+}
+
+/// The realised jitter of each direction that has one, as a histogram, next to what its
+/// configured distribution predicts for the same number of samples.
+fn jitter_figure(d: &RunData, records: &[ChannelRecord]) -> Option<Figure> {
+    let mut panels = Vec::new();
+    for (name, from) in [("master_to_slave", common::Side::Master), ("slave_to_master", common::Side::Slave)] {
+        let cfg = d.scenario.channel.direction(from);
+        if cfg.jitter_s <= 0.0 {
+            continue;
+        }
+        let j: Vec<f64> = records
+            .iter()
+            .filter(|r| r.direction == name && r.due_s.is_some())
+            .map(|r| r.jitter_s)
+            .collect();
+        if j.is_empty() {
+            continue;
+        }
+        let (lo, hi) = cfg.jitter_range_s();
+        let bins = 50;
+        let w = (hi - lo) / bins as f64;
+        let mut counts = vec![0u64; bins];
+        for v in &j {
+            counts[(((v - lo) / w) as usize).min(bins - 1)] += 1;
+        }
+        let dist = cfg.jitter_distribution;
+        let n = j.len() as f64;
+        let expected: Vec<(f64, f64)> = (0..bins)
+            .map(|i| {
+                let (a, b) = (lo + i as f64 * w, lo + (i + 1) as f64 * w);
+                let p = if i == bins - 1 {
+                    1.0 - dist.cdf_left(a / cfg.jitter_s)
+                } else {
+                    dist.cdf_left(b / cfg.jitter_s) - dist.cdf_left(a / cfg.jitter_s)
+                };
+                (a * 1e3 + w * 5e2, n * p)
+            })
+            .collect();
+        panels.push(Panel {
+            caption: format!(
+                "{name}: jitter of {} samples ({}, jitter_s = {} s, correlation {})",
+                j.len(),
+                dist.name(),
+                cfg.jitter_s,
+                cfg.jitter_correlation
+            ),
+            x_label: "jitter (ms)".into(),
+            y_label: "samples".into(),
+            series: vec![
+                Series {
+                    name: "realised".into(),
+                    color: BLUE,
+                    kind: Kind::Bars,
+                    points: counts
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &c)| ((lo + i as f64 * w) * 1e3, c as f64))
+                        .collect(),
+                    bar_width: w * 1e3,
+                },
+                with_kind(line("configured distribution", RED, expected), Kind::Line),
+            ],
+        });
+    }
+    (!panels.is_empty()).then(|| Figure {
+        name: "jitter".into(),
+        title: title(d, "realised jitter against the configured distribution"),
+        panels,
+    })
 }
 
 fn histogram_figure(d: &RunData, errors_us: &[f64]) -> Figure {

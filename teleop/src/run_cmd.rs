@@ -274,6 +274,21 @@ pub struct DirectionSummary {
     pub lost_random: u64,
     /// Samples lost to a scheduled outage.
     pub lost_outage: u64,
+    /// Samples dropped at a full queue (`limit_packets`).
+    pub lost_queue: u64,
+    /// Samples a per-packet trace records as lost.
+    pub lost_trace: u64,
+    /// Samples whose only copy was corrupted.
+    pub corrupted: u64,
+    /// Samples the channel sent twice.
+    pub duplicated: u64,
+    /// Copies relayed with a flipped bit.
+    pub corrupted_copies_relayed: u64,
+    /// Copies published (duplicates and corrupted ones included).
+    pub copies_published: u64,
+    /// Payloads the receiving arm rejected for a wrong checksum: every corrupted copy, and
+    /// nothing else on a clean network.
+    pub checksum_rejected: u64,
     /// Samples due after the end of the run.
     pub in_flight: u64,
     /// Samples the receiving arm accepted.
@@ -455,6 +470,13 @@ fn direction(
         delivered: emu.delivered,
         lost_random: emu.lost_random,
         lost_outage: emu.lost_outage,
+        lost_queue: emu.lost_queue,
+        lost_trace: emu.lost_trace,
+        corrupted: emu.corrupted,
+        duplicated: emu.duplicated,
+        corrupted_copies_relayed: emu.corrupted_copies_relayed,
+        copies_published: emu.copies_published,
+        checksum_rejected: receiver.inbox.rejected.get("checksum").copied().unwrap_or(0),
         in_flight: emu.in_flight,
         received: receiver.inbox.accepted,
         late: receiver.inbox.late,
@@ -657,11 +679,18 @@ fn print_run_summary(s: &RunSummary) {
             ),
             None => String::new(),
         };
+        let extra = match (d.duplicated, d.corrupted_copies_relayed, d.lost_queue) {
+            (0, 0, 0) => String::new(),
+            (dup, bad, q) => format!(
+                "; {dup} duplicated, {bad} corrupted copies relayed ({} rejected by checksum), {q} dropped at the queue limit",
+                d.checksum_rejected
+            ),
+        };
         println!(
-            "  {name}: {} samples, {} delivered, {} lost ({} at random, {} to outages), {} in flight at the end; {} late{}{timing}",
+            "  {name}: {} samples, {} delivered, {} lost ({} at random, {} to outages), {} in flight at the end{extra}; {} late{}{timing}",
             d.samples,
             d.delivered,
-            d.lost_random + d.lost_outage,
+            d.lost_random + d.lost_outage + d.lost_queue + d.lost_trace,
             d.lost_random,
             d.lost_outage,
             d.in_flight,

@@ -56,6 +56,22 @@ pub struct Criterion {
     pub max_speed_m_s: f64,
 }
 
+impl Criterion {
+    /// The defaults of `teleop sweep`.
+    pub const DEFAULT: Criterion = Criterion {
+        max_growth: 1.0,
+        max_speed_m_s: 1.0,
+    };
+
+    /// The peak speed of the last 5 s, its growth over the 5 s before, and whether the run
+    /// counts as stable.
+    pub fn judge(&self, rows: &[common::sim::TrajectoryRow], duration_s: f64) -> (f64, f64, bool) {
+        let (peak, growth) = speed_growth(rows, duration_s);
+        let stable = peak < AT_REST_M_S || (growth <= self.max_growth && peak <= self.max_speed_m_s);
+        (peak, growth, stable)
+    }
+}
+
 /// One grid point's result: a `sweep.csv` row.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Point {
@@ -119,7 +135,7 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
     let cond = StabilityCondition::of(&sc).holds;
     match simulate(&sc, DelayModel::Continuous) {
         Ok(out) => {
-            let (peak, growth) = speed_growth(&out.rows, sc.duration_s);
+            let (peak, growth, stable) = crit.judge(&out.rows, sc.duration_s);
             Point {
                 km,
                 bm,
@@ -127,8 +143,7 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
                 finite: true,
                 peak_speed_last5s_m_s: peak,
                 speed_growth: growth,
-                stable: peak < AT_REST_M_S
-                    || (growth <= crit.max_growth && peak <= crit.max_speed_m_s),
+                stable,
                 rms_m: out.metrics.tracking.rms_m,
                 rms_last5s_m: out.metrics.tracking.rms_last5s_m,
             }

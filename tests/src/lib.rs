@@ -162,13 +162,17 @@ pub fn assert_run_matches_offline(s: &serde_json::Value) {
     }
 }
 
-/// Everything the channel delivered within the run reached the receiving arm, and nothing
-/// else did (not for runs with forged samples injected).
+/// Every intact copy the channel relayed reached the receiving arm, every corrupted one was
+/// rejected by its checksum, and nothing else arrived (not for runs with forged samples
+/// injected).
 pub fn assert_everything_delivered(s: &serde_json::Value) {
     for dir in ["master_to_slave", "slave_to_master"] {
-        let delivered = num(s, &format!("channel.{dir}.delivered"));
+        let copies = num(s, &format!("channel.{dir}.copies_published"));
+        let corrupted = num(s, &format!("channel.{dir}.corrupted_copies_relayed"));
         let received = num(s, &format!("channel.{dir}.received"));
-        assert_eq!(received, delivered, "{dir}: received {received} of {delivered} delivered");
+        assert_eq!(received, copies - corrupted, "{dir}: received {received} of {copies} copies ({corrupted} corrupted)");
+        let rejected = num(s, &format!("channel.{dir}.checksum_rejected"));
+        assert_eq!(rejected, corrupted, "{dir}: {rejected} rejected by checksum, {corrupted} corrupted copies relayed");
     }
 }
 

@@ -131,3 +131,29 @@ fn a_lossy_channel_loses_what_the_model_says_and_stays_on_its_twin() {
         );
     }
 }
+
+/// A netem-class channel in real time (Gilbert-Elliott loss, duplicates and corruption one
+/// way; correlated paretonormal jitter, correlated loss and a rate limit the other): the same
+/// fate for every sample as offline, every corrupted copy rejected by its checksum and none
+/// applied, and the trajectory on its offline twin.
+#[test]
+fn a_netem_class_channel_in_real_time_matches_its_offline_model() {
+    let _rt = tests::realtime_guard();
+    let dir = scratch("distributed-netem");
+    assert_success(&teleop(&[
+        "run",
+        "--no-plots",
+        "--scenario",
+        "tests/fixtures/channels/netem-both-ways.toml",
+        "--set",
+        "run.duration_s=8.0",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    let s = json(&dir.join("summary.json"));
+    assert_run_matches_offline(&s);
+    tests::assert_everything_delivered(&s);
+    let m2s = &s["channel"]["master_to_slave"];
+    assert!(num(&s, "channel.master_to_slave.corrupted_copies_relayed") > 30.0, "{m2s}");
+    assert!(num(&s, "channel.master_to_slave.duplicated") > 10.0, "{m2s}");
+}

@@ -141,7 +141,7 @@ fn sigterm_stops_everything_cleanly() {
 /// by reason, and the trajectory is the one a clean run gives.
 #[test]
 fn garbage_on_the_live_topics_changes_nothing() {
-    use net::wire::{encode, seal, DeliveryMsg, StateMsg};
+    use net::wire::{encode, seal, seal_as, DeliveryMsg, StateMsg};
     use zenoh::Wait;
     let _rt = realtime_guard();
     let dir = scratch("faults-garbage");
@@ -213,11 +213,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
             let payloads: Vec<Vec<u8>> = vec![
                 (0..(next() % 64)).map(|_| next() as u8).collect(), // random bytes
                 valid[..valid.len() / 2].to_vec(),                  // truncated
-                {
-                    let mut v = valid.clone();
-                    v[0] = 99;
-                    v
-                }, // wrong version
+                seal_as(99, valid[1], &valid[2..valid.len() - 4]), // another version
                 {
                     let mut v = valid.clone();
                     let i = v.len() / 2;

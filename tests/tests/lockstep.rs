@@ -42,6 +42,13 @@ const CASES: &[(&str, Option<&str>, &[&str])] = &[
     ),
     ("adaptive-filtered-moon", Some("scenarios/moon.toml"), &[]),
     ("contact-ceiling", Some("scenarios/contact.toml"), &[]),
+    ("netem-both-ways", Some("tests/fixtures/channels/netem-both-ways.toml"), &[]),
+    (
+        "per-packet-trace",
+        None,
+        &["delay.master_to_slave={kind=\"trace-file\", file=\"tests/fixtures/traces/synthetic-per-packet.csv\", mode=\"per-packet\"}"],
+    ),
+    ("lunar-rover-preset", Some("scenarios/links/lunar-rover.toml"), &["run.duration_s=20.0"]),
     ("contact-moon-floor", Some("scenarios/contact-moon.toml"), &[]),
     (
         "zero-delay",
@@ -65,7 +72,7 @@ fn args_of<'a>(out: &'a str, scenario: Option<&'a str>, sets: &[&'a str]) -> Vec
     a
 }
 
-fn model_columns(dir: &Path) -> Vec<(String, u64, u64, u64, u64, Option<u64>, common::channel::Fate)> {
+fn model_columns(dir: &Path) -> Vec<common::channel::ModelColumns> {
     let mut v: Vec<ChannelRecord> = net::files::read_csv(&dir.join("channel.csv")).unwrap();
     v.sort_by(|a, b| a.direction.cmp(&b.direction).then(a.seq.cmp(&b.seq)));
     v.iter().map(|r| r.model_part()).collect()

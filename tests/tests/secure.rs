@@ -6,7 +6,7 @@
 //! TLS settings only, and no access-control rules of their own (which would otherwise filter
 //! their own forged puts and prove nothing).
 
-use net::wire::{decode, encode, DeliveryMsg, StateMsg};
+use net::wire::{decode, encode, seal_as, DeliveryMsg, StateMsg};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -172,7 +172,7 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
         // Control: the master's certificate may put the master's raw state, so a wrong-version
         // payload from it does reach the emulator and is counted there, showing the intruders
         // were connected and their puts went out.
-        let mut wrong = encode(&StateMsg {
+        let frame = encode(&StateMsg {
             session: session.clone(),
             seq: 0,
             t_send_s: 0.0,
@@ -180,7 +180,7 @@ fn strangers_cannot_connect_and_insiders_cannot_forge_the_delayed_inputs() {
             x_m: [0.0; 2],
             xd_m_s: [0.0; 2],
         });
-        wrong[0] = 99;
+        let wrong = seal_as(99, frame[1], &frame[2..frame.len() - 4]);
         intruders[0]
             .1
             .put(format!("teleop/{session}/master/state"), wrong)

@@ -375,3 +375,77 @@ fn teleop_contact_writes_its_report() {
         assert!(dir.join(id).join("plots/contact_forces.png").exists(), "{id}");
     }
 }
+
+/// `teleop channel record`: the delays a run applied, written as per-packet traces, replay the
+/// run: every row the same but the delay-profile columns (which now show the trace).
+#[test]
+fn a_recorded_channel_replays_the_run() {
+    let dir = scratch("channel-record");
+    let run = dir.join("run");
+    assert_success(&teleop(&[
+        "sim",
+        "--no-plots",
+        "--delay-model",
+        "sampled",
+        "--scenario",
+        "tests/fixtures/channels/netem-both-ways.toml",
+        "--out",
+        run.to_str().unwrap(),
+    ]));
+    assert_success(&teleop(&["channel", "record", run.to_str().unwrap()]));
+    let replay = dir.join("replay");
+    assert_success(&teleop(&[
+        "sim",
+        "--no-plots",
+        "--delay-model",
+        "sampled",
+        "--scenario",
+        run.join("replay.toml").to_str().unwrap(),
+        "--out",
+        replay.to_str().unwrap(),
+    ]));
+    let (h, a) = csv_numbers(&run.join("trajectory.csv"));
+    let (_, b) = csv_numbers(&replay.join("trajectory.csv"));
+    let skip = [h.iter().position(|c| c == "tm_s").unwrap(), h.iter().position(|c| c == "ts_s").unwrap()];
+    let differing = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, y)| x.iter().zip(y.iter()).enumerate().any(|(i, (p, q))| !skip.contains(&i) && p.to_bits() != q.to_bits()))
+        .count();
+    assert_eq!(a.len(), b.len());
+    assert_eq!(differing, 0, "the replay differs in {differing} rows");
+    // A folder without channel.csv is bad input.
+    let out = teleop(&["channel", "record", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+/// Every scenario file of the repository loads and runs (briefly): the presets included.
+#[test]
+fn every_scenario_file_loads_and_runs() {
+    let mut files = Vec::new();
+    for sub in ["scenarios", "scenarios/links", "tests/fixtures/channels"] {
+        for e in std::fs::read_dir(workspace().join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                files.push(p);
+            }
+        }
+    }
+    assert!(files.len() >= 13, "{files:?}");
+    let dir = scratch("every-scenario");
+    for f in files {
+        let out = teleop(&[
+            "sim",
+            "--no-plots",
+            "--delay-model",
+            "sampled",
+            "--set",
+            "run.duration_s=2.0",
+            "--scenario",
+            f.to_str().unwrap(),
+            "--out",
+            dir.join(f.file_stem().unwrap()).to_str().unwrap(),
+        ]);
+        assert_success(&out);
+    }
+}

@@ -6,10 +6,12 @@
 //!
 //! Parsing works on strings and TOML tables; reading files is the caller's business.
 
+mod files;
 mod overrides;
 mod raw;
 mod validate;
 
+pub use files::{resolve_files, parse_trace_csv};
 pub use overrides::apply_override;
 pub use raw::*;
 
@@ -93,17 +95,6 @@ impl SideConfig {
     }
 }
 
-/// A scheduled outage, validated: samples sent by `from` in `[start_s, end_s)` are lost.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Outage {
-    /// Whose samples are lost.
-    pub from: Option<Side>,
-    /// Start, s.
-    pub start_s: f64,
-    /// End, s.
-    pub end_s: f64,
-}
-
 /// Link supervision, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LinkConfig {
@@ -113,29 +104,7 @@ pub struct LinkConfig {
     pub on_outage: OnOutage,
 }
 
-/// Channel options, validated.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ChannelConfig {
-    /// Drop probability in `[0, 1)`.
-    pub loss_probability: f64,
-    /// Extra uniform jitter, s.
-    pub jitter_s: f64,
-    /// Reorder policy.
-    pub reorder: Reorder,
-    /// Random seed.
-    pub seed: u64,
-    /// Scheduled outages.
-    pub outages: Vec<Outage>,
-}
-
-impl ChannelConfig {
-    /// Is a sample sent by `from` at `t_send_s` lost to a scheduled outage?
-    pub fn in_outage(&self, from: Side, t_send_s: f64) -> bool {
-        self.outages.iter().any(|o| {
-            o.from.is_none_or(|f| f == from) && t_send_s >= o.start_s && t_send_s < o.end_s
-        })
-    }
-}
+pub use crate::channel::{ChannelConfig, DirectionConfig, Outage};
 
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
@@ -176,13 +145,27 @@ impl Scenario {
         Scenario::from_toml_str(PAPER_TOML, &[]).expect("the built-in paper scenario is valid")
     }
 
-    /// Parse and validate a scenario text with `KEY=VALUE` overrides applied in order.
+    /// Parse and validate a scenario text with `KEY=VALUE` overrides applied in order. A
+    /// `trace-file` delay profile is refused: use [`Scenario::from_toml_str_reading`].
     pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml_str_reading(text, overrides, &mut |_| {
+            Err("no file reader was given".into())
+        })
+    }
+
+    /// [`Scenario::from_toml_str`], reading the files the scenario names (trace files) with
+    /// `read` and writing their data into it.
+    pub fn from_toml_str_reading(
+        text: &str,
+        overrides: &[String],
+        read: &mut dyn FnMut(&str) -> Result<String, String>,
+    ) -> Result<Scenario, ScenarioError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ScenarioError::Syntax(e.to_string()))?;
         for assignment in overrides {
             apply_override(&mut table, assignment)?;
         }
+        resolve_files(&mut table, read)?;
         Scenario::from_table(table)
     }
 

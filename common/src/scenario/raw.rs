@@ -18,9 +18,9 @@ pub struct RawScenario {
     pub delay: RawDelays,
     /// The operator's hand.
     pub operator: RawOperator,
-    /// Channel emulator options (loss, jitter, reordering, outages); defaults to a perfect
-    /// channel.
-    #[serde(default)]
+    /// Channel impairments (loss, jitter, duplication, corruption, rate, reordering, outages),
+    /// per direction; defaults to a perfect channel.
+    #[serde(default, skip_serializing_if = "RawChannel::is_empty")]
     pub channel: RawChannel,
     /// What the arms do when their input goes silent.
     #[serde(default)]
@@ -226,10 +226,14 @@ pub struct RawController {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawDelays {
-    /// `Tm(t)`: what a master sample suffers on its way to the slave.
-    pub master_to_slave: RawDelay,
-    /// `Ts(t)`: what a slave sample suffers on its way to the master.
-    pub slave_to_master: RawDelay,
+    /// `Tm(t)`: what a master sample suffers on its way to the slave (or from a netem line's
+    /// `delay`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub master_to_slave: Option<RawDelay>,
+    /// `Ts(t)`: what a slave sample suffers on its way to the master (or from a netem line's
+    /// `delay`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slave_to_master: Option<RawDelay>,
 }
 
 /// `[delay.<direction>]`.
@@ -258,6 +262,36 @@ pub enum RawDelay {
         /// The points.
         points: Vec<[f64; 2]>,
     },
+    /// A recorded delay per sample, replayed in order and looping.
+    PacketTrace {
+        /// One delay per sample, s, >= 0 (a lost sample's entry is ignored).
+        delays_s: Vec<f64>,
+        /// Indices of the samples the trace records as lost.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        lost: Vec<u64>,
+    },
+    /// A CSV of measured delays, read by the program that loads the scenario (the path is
+    /// relative to the scenario file) and written into the resolved scenario as `trace`
+    /// (`mode = "interpolate"`, rows `t_s,delay_s`) or `packet-trace` (`mode = "per-packet"`,
+    /// the `delay_s` column in order).
+    TraceFile {
+        /// The CSV file.
+        file: String,
+        /// `interpolate` (default) or `per-packet`.
+        #[serde(default)]
+        mode: TraceMode,
+    },
+}
+
+/// How a trace file is replayed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TraceMode {
+    /// Piecewise linear in time, like `trace`.
+    #[default]
+    Interpolate,
+    /// One delay per sample, in order, looping.
+    PerPacket,
 }
 
 /// `[operator]`.
@@ -320,39 +354,87 @@ pub enum Reorder {
     Allow,
 }
 
-/// `[channel]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// `[channel]`, and `[channel.master_to_slave]`, `[channel.slave_to_master]`: the same keys
+/// for one direction, each overriding the `[channel]` value (scheduled outages only in
+/// `[channel]`). Every key is optional; see `common::channel` for what each does.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RawChannel {
-    /// Probability that a sample is dropped, in `[0, 1)` (default 0).
-    #[serde(default)]
-    pub loss_probability: f64,
-    /// Extra random delay, uniform in `[0, jitter_s]`, s (default 0).
-    #[serde(default)]
-    pub jitter_s: f64,
-    /// Reorder policy (default `keep-order`).
-    #[serde(default)]
-    pub reorder: Reorder,
-    /// Seed of the loss and jitter random stream (default 1).
-    #[serde(default = "default_seed")]
-    pub seed: u64,
-    /// Scheduled outages: samples sent inside a window are lost.
+    /// Probability that a sample is lost at random, in `[0, 1)` (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_probability: Option<f64>,
+    /// Rank correlation of successive loss draws, in `[0, 1)` (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_correlation: Option<f64>,
+    /// netem's Gilbert-Elliott loss instead of independent loss.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gilbert_elliott: Option<RawGilbertElliott>,
+    /// Jitter scale, s (default 0): `[0, jitter_s)` for `uniform`, the standard-deviation-like
+    /// sigma of netem's tables otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter_s: Option<f64>,
+    /// `uniform` (default), `normal`, `pareto` or `paretonormal`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter_distribution: Option<crate::channel::JitterDistribution>,
+    /// Rank correlation of successive jitter draws, in `[0, 1)` (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jitter_correlation: Option<f64>,
+    /// Reorder policy (default `keep-order`; a netem line implies `allow`, netem's behaviour).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reorder: Option<Reorder>,
+    /// Seed of the direction's draws (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Probability that a sample is sent twice, in `[0, 1]` (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duplicate_probability: Option<f64>,
+    /// Probability that a bit of a sample's first copy is flipped, in `[0, 1]` (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corrupt_probability: Option<f64>,
+    /// Link rate, bit/s (default: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_bits_s: Option<f64>,
+    /// Packet size the rate applies to, bytes (default 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub packet_bytes: Option<u32>,
+    /// Copies that may wait in the channel at once; more are dropped (default: none, or
+    /// netem's 1 000 when a rate is set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limit_packets: Option<u64>,
+    /// The same, spelt as a `tc netem` line (see `common::channel::netem`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub netem: Option<String>,
+    /// Scheduled outages (`[channel]` only): samples sent inside a window are lost.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub outage: Vec<RawOutage>,
+    /// Master-to-slave overrides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub master_to_slave: Option<Box<RawChannel>>,
+    /// Slave-to-master overrides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slave_to_master: Option<Box<RawChannel>>,
 }
 
-fn default_seed() -> u64 {
-    1
-}
-
-impl Default for RawChannel {
-    fn default() -> Self {
-        RawChannel {
-            loss_probability: 0.0,
-            jitter_s: 0.0,
-            reorder: Reorder::KeepOrder,
-            seed: default_seed(),
-            outage: Vec::new(),
-        }
+impl RawChannel {
+    /// Nothing set.
+    pub fn is_empty(&self) -> bool {
+        *self == RawChannel::default()
     }
+}
+
+/// `[channel.gilbert_elliott]`: netem's `gemodel p r 1-h 1-k`, as fractions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGilbertElliott {
+    /// Good to bad, per sample.
+    pub p: f64,
+    /// Bad to good, per sample (default `1 - p`, tc's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r: Option<f64>,
+    /// Loss in the bad state (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub one_minus_h: Option<f64>,
+    /// Loss in the good state (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub one_minus_k: Option<f64>,
 }
