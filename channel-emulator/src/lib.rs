@@ -79,7 +79,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
         Duration::from_secs_f64(args.start_timeout_s),
         &stop,
     )?;
-    let epoch = match running.as_ref().and_then(|r| r.estimate(Duration::from_millis(300))) {
+    let epoch = match running
+        .as_ref()
+        .and_then(|r| r.estimate(Duration::from_millis(300)))
+    {
         Some(e) => {
             tracing::warn!(
                 "channel-emulator: the arms are already running; rejoining their session at t = {:.3} s",
@@ -173,9 +176,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
                 shared.wake.notify_one();
                 // Done when both arms are gone and their streams have ended (their last
                 // samples may arrive just after their tokens went).
-                let ended = shared.relay.lock().is_ok_and(|r| {
-                    r.stream_ended(Side::Master) && r.stream_ended(Side::Slave)
-                });
+                let ended = shared
+                    .relay
+                    .lock()
+                    .is_ok_and(|r| r.stream_ended(Side::Master) && r.stream_ended(Side::Slave));
                 if !presence.is_alive("master") && !presence.is_alive("slave") && ended {
                     finished.raise();
                     return None;
@@ -202,12 +206,13 @@ pub fn run(args: NodeArgs) -> Result<()> {
                 }
                 // Receipts: once an arm's last sample is in, say so (at once, then with every
                 // announcement), so the arm may leave.
-                let highest = shared.relay.lock().ok().map(|r| {
-                    (r.highest_seq(Side::Master), r.highest_seq(Side::Slave))
-                });
+                let highest = shared
+                    .relay
+                    .lock()
+                    .ok()
+                    .map(|r| (r.highest_seq(Side::Master), r.highest_seq(Side::Slave)));
                 let due_receipt = highest.filter(|h| {
-                    *h != last_receipt
-                        && (h.0 == Some(sc.steps) || h.1 == Some(sc.steps))
+                    *h != last_receipt && (h.0 == Some(sc.steps) || h.1 == Some(sc.steps))
                 });
                 if last_announce.elapsed() >= Duration::from_millis(ANNOUNCE_PERIOD_MS)
                     || due_receipt.is_some()
@@ -296,4 +301,3 @@ fn side_index(side: Side) -> usize {
         Side::Slave => 1,
     }
 }
-

@@ -189,7 +189,12 @@ impl Relay {
 
     /// A raw sample arrived on `teleop/<session>/<stream>/state` at `arrival_unix_ns`,
     /// already decoded (outside the lock).
-    pub fn arrive(&mut self, stream: &str, decoded: Result<StateMsg, net::wire::DecodeError>, arrival_unix_ns: u64) -> bool {
+    pub fn arrive(
+        &mut self,
+        stream: &str,
+        decoded: Result<StateMsg, net::wire::DecodeError>,
+        arrival_unix_ns: u64,
+    ) -> bool {
         let msg = match decoded {
             Ok(m) => m,
             Err(e) => {
@@ -231,11 +236,14 @@ impl Relay {
         }
         let root = &self.root;
         let sc = &self.sc;
-        let s = self.streams.entry(Arc::from(stream)).or_insert_with(|| Stream {
-            model: ChannelModel::new(sc, from),
-            out_key: Arc::from(format!("{root}/{stream}/state/delayed")),
-            highest_seq: None,
-        });
+        let s = self
+            .streams
+            .entry(Arc::from(stream))
+            .or_insert_with(|| Stream {
+                model: ChannelModel::new(sc, from),
+                out_key: Arc::from(format!("{root}/{stream}/state/delayed")),
+                highest_seq: None,
+            });
         s.highest_seq = Some(msg.seq);
         self.last_arrival = std::time::Instant::now();
         self.log.received(from);
@@ -266,7 +274,9 @@ impl Relay {
             let publish_unix_ns = if self.lockstep {
                 0
             } else {
-                due_unix_ns.saturating_sub(self.lead_ns).max(arrival_unix_ns)
+                due_unix_ns
+                    .saturating_sub(self.lead_ns)
+                    .max(arrival_unix_ns)
             };
             let mut payload = encode(&DeliveryMsg {
                 state: msg.clone(),
@@ -328,13 +338,22 @@ mod tests {
     fn lookahead_is_the_lower_delay_bound_in_whole_ticks() {
         let sc = Scenario::paper();
         // Tm >= 0.1 s, Ts >= 0.9 s at 1 ms.
-        assert_eq!(lookahead_ticks(&ChannelModel::new(&sc, Side::Master), 1e-3), 100);
-        assert_eq!(lookahead_ticks(&ChannelModel::new(&sc, Side::Slave), 1e-3), 900);
+        assert_eq!(
+            lookahead_ticks(&ChannelModel::new(&sc, Side::Master), 1e-3),
+            100
+        );
+        assert_eq!(
+            lookahead_ticks(&ChannelModel::new(&sc, Side::Slave), 1e-3),
+            900
+        );
         let sc = Scenario::from_toml_str(
             common::scenario::PAPER_TOML,
             &["delay.master_to_slave={kind=\"constant\", delay_s=0.0}".into()],
         )
         .unwrap();
-        assert_eq!(lookahead_ticks(&ChannelModel::new(&sc, Side::Master), 1e-3), 0);
+        assert_eq!(
+            lookahead_ticks(&ChannelModel::new(&sc, Side::Master), 1e-3),
+            0
+        );
     }
 }

@@ -59,7 +59,12 @@ impl Publishers<'_> {
 }
 
 /// Publish each queued sample at its time until `finished` is raised.
-pub fn real_time(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, finished: &StopFlag) {
+pub fn real_time(
+    shared: &Shared,
+    session: &zenoh::Session,
+    clock: &dyn Clock,
+    finished: &StopFlag,
+) {
     clock.prepare_thread();
     let mut publishers = Publishers {
         session,
@@ -108,7 +113,8 @@ pub fn lockstep(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, fi
         let r = shared.relay.lock().expect("relay lock");
         (r.root().to_string(), r.session().to_string())
     };
-    let grant_key = |from: Side| -> Arc<str> { Arc::from(format!("{root}/{}/state/delayed", from.name())) };
+    let grant_key =
+        |from: Side| -> Arc<str> { Arc::from(format!("{root}/{}/state/delayed", from.name())) };
     let keys = [grant_key(Side::Master), grant_key(Side::Slave)];
     let mut relay = shared.relay.lock().expect("relay lock");
     let mut idle_rounds = 0u32;
@@ -166,4 +172,3 @@ pub fn lockstep(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, fi
         }
     }
 }
-

@@ -112,7 +112,9 @@ impl DelayProfile {
                 ..
             } => offset_s + amplitude_s.abs(),
             DelayProfile::Trace { points } => points.iter().map(|p| p.1).fold(0.0, f64::max),
-            DelayProfile::PerPacket { delays_s, .. } => delays_s.iter().copied().fold(0.0, f64::max),
+            DelayProfile::PerPacket { delays_s, .. } => {
+                delays_s.iter().copied().fold(0.0, f64::max)
+            }
         }
     }
 }

@@ -164,7 +164,15 @@ pub struct ContactMeter {
 impl ContactMeter {
     /// The arm at `x_m` moving at `xd_m_s` at tick time `t_s` feels `f_e_n` from the walls of
     /// `env`; `dt_s` is the tick.
-    pub fn tick(&mut self, env: &Environment, t_s: f64, dt_s: f64, x_m: Vec2, xd_m_s: Vec2, f_e_n: Vec2) {
+    pub fn tick(
+        &mut self,
+        env: &Environment,
+        t_s: f64,
+        dt_s: f64,
+        x_m: Vec2,
+        xd_m_s: Vec2,
+        f_e_n: Vec2,
+    ) {
         let power_w = f_e_n.dot(&xd_m_s);
         if let Some(p0) = self.last_power_w {
             self.stats.wall_work_j += 0.5 * (p0 + power_w) * dt_s;
@@ -244,8 +252,14 @@ mod tests {
             law: KV,
         };
         let env = Environment::new(vec![w, floor]);
-        assert_eq!(env.force_n(Vec2::new(0.0, 0.25), Vec2::zeros()), Vec2::zeros());
-        assert!((env.force_n(Vec2::new(0.0, -0.002), Vec2::zeros()) - Vec2::new(0.0, 20.0)).norm() < 1e-9);
+        assert_eq!(
+            env.force_n(Vec2::new(0.0, 0.25), Vec2::zeros()),
+            Vec2::zeros()
+        );
+        assert!(
+            (env.force_n(Vec2::new(0.0, -0.002), Vec2::zeros()) - Vec2::new(0.0, 20.0)).norm()
+                < 1e-9
+        );
     }
 
     /// A 1 kg point mass thrown at the wall at 0.5 m/s and integrated with RK4 at several steps:
@@ -258,24 +272,39 @@ mod tests {
             // State: x2 and its rate; the mass starts 1 cm below the ceiling, moving up.
             let mut y = nalgebra::Vector2::new(0.49, 0.5);
             let mut meter = ContactMeter::default();
-            let f = |y: &nalgebra::Vector2<f64>| env.force_n(Vec2::new(0.0, y[0]), Vec2::new(0.0, y[1]));
+            let f = |y: &nalgebra::Vector2<f64>| {
+                env.force_n(Vec2::new(0.0, y[0]), Vec2::new(0.0, y[1]))
+            };
             let steps = (0.2 / dt).round() as u64;
             for i in 0..=steps {
                 let t = i as f64 * dt;
-                meter.tick(&env, t, dt, Vec2::new(0.0, y[0]), Vec2::new(0.0, y[1]), f(&y));
+                meter.tick(
+                    &env,
+                    t,
+                    dt,
+                    Vec2::new(0.0, y[0]),
+                    Vec2::new(0.0, y[1]),
+                    f(&y),
+                );
                 y = crate::rk4::step(|_, y| nalgebra::Vector2::new(y[1], f(y)[1]), t, &y, dt);
             }
             (meter.stats().wall_work_j, 0.5 * y[1] * y[1] - 0.5 * 0.25)
         };
         for law in [KV, HC] {
-            let works: Vec<(f64, f64)> = [1e-3, 5e-4, 2.5e-4].iter().map(|dt| bounce(law, *dt)).collect();
+            let works: Vec<(f64, f64)> = [1e-3, 5e-4, 2.5e-4]
+                .iter()
+                .map(|dt| bounce(law, *dt))
+                .collect();
             for (w, de) in &works {
                 // Passive: the wall took energy (the bounce is slower than the throw).
                 assert!(*de < 0.0, "{law:?}: the bounce gained {de} J");
                 // The measured work is the energy change, within 5 % at 1 ms (measured: 4.7 %
                 // for Kelvin-Voigt, whose damper makes the force jump at impact, 0.1 % for
                 // Hunt-Crossley).
-                assert!((w - de).abs() <= 0.05 * de.abs(), "{law:?}: work {w} J vs energy change {de} J");
+                assert!(
+                    (w - de).abs() <= 0.05 * de.abs(),
+                    "{law:?}: work {w} J vs energy change {de} J"
+                );
             }
             // And converges to it: each halving of dt shrinks the gap to at most 0.6 of itself
             // (measured 0.49 and 0.50 for Kelvin-Voigt: first order, from the jump).

@@ -272,22 +272,27 @@ impl ArmLoop {
         };
         let out = self.arm.outputs(t, &self.state, x_used);
         if !self.arm.environment.is_empty() {
-            self.contact.tick(&self.arm.environment, t, self.dt_s, out.x_m, out.xd_m_s, out.f_env_n);
+            self.contact.tick(
+                &self.arm.environment,
+                t,
+                self.dt_s,
+                out.x_m,
+                out.xd_m_s,
+                out.f_env_n,
+            );
         }
-        let row = (i % self.log_every == 0 || i == self.steps).then(|| {
-            SideRow {
-                step: i,
-                t_s: t,
-                x_m: out.x_m,
-                xd_m_s: out.xd_m_s,
-                remote_x_m: held.x_m,
-                remote_seq: held.seq,
-                tau_nm: out.tau_nm,
-                a_hat: self.state.a_hat(),
-                f_h_n: out.f_h_n,
-                f_env_n: out.f_env_n,
-                f_coupling_n: out.f_coupling_n,
-            }
+        let row = (i % self.log_every == 0 || i == self.steps).then(|| SideRow {
+            step: i,
+            t_s: t,
+            x_m: out.x_m,
+            xd_m_s: out.xd_m_s,
+            remote_x_m: held.x_m,
+            remote_seq: held.seq,
+            tau_nm: out.tau_nm,
+            a_hat: self.state.a_hat(),
+            f_h_n: out.f_h_n,
+            f_env_n: out.f_env_n,
+            f_coupling_n: out.f_coupling_n,
         });
         if i < self.steps {
             self.saturated_ticks += self.arm.saturates(&self.state, x_used) as u64;
@@ -344,10 +349,7 @@ mod tests {
         assert_eq!(r.push(5.0 * dt, 2, Vec2::new(2.0, 0.0)), Arrival::OnTime);
         assert_eq!(r.push(4.0 * dt, 1, Vec2::new(1.0, 0.0)), Arrival::OnTime);
         let seqs: Vec<Option<u64>> = (0..7).map(|i| r.release(i as f64 * dt).seq).collect();
-        assert_eq!(
-            seqs,
-            [None, None, None, Some(0), Some(1), Some(2), Some(2)]
-        );
+        assert_eq!(seqs, [None, None, None, Some(0), Some(1), Some(2), Some(2)]);
         // A sample due at a tick already read is late and used at the next tick.
         assert_eq!(r.push(5.0 * dt, 3, Vec2::new(3.0, 0.0)), Arrival::Late);
         assert_eq!(r.late(), 1);

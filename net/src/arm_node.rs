@@ -189,9 +189,8 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     let keys = Keys::new(&args.session)?;
     args.check()?;
     let stop = StopFlag::install()?;
-    let lockstep = (args.clock == ClockMode::Lockstep).then(|| {
-        Arc::new(Lockstep::new(Duration::from_secs_f64(args.stall_timeout_s)))
-    });
+    let lockstep = (args.clock == ClockMode::Lockstep)
+        .then(|| Arc::new(Lockstep::new(Duration::from_secs_f64(args.stall_timeout_s))));
     let clock: Arc<dyn Clock> = match &lockstep {
         Some(l) => l.clone(),
         None => Arc::new(SystemClock::new(args.sleep)),
@@ -373,7 +372,11 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     // takes the token's end to mean no more samples will come); bounded, because a dead link
     // can block a put, and a stopped run must still write its files.
     drop(outbox);
-    let flush = if reason.is_none() { SENDER_FLUSH } else { Duration::from_millis(200) };
+    let flush = if reason.is_none() {
+        SENDER_FLUSH
+    } else {
+        Duration::from_millis(200)
+    };
     if sender_finished.recv_timeout(flush).is_err() {
         tracing::warn!("{side}: the sender had not handed everything over after {flush:?}");
     } else if reason.is_none() && !receipts.wait_for(side, sc.steps, SENDER_FLUSH) {
@@ -425,4 +428,3 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
     }
     Ok(())
 }
-

@@ -31,7 +31,10 @@ pub fn write_if_changed(path: &Path, text: &str) -> Result<()> {
 
 /// Write a value as pretty JSON, atomically.
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
-    write_atomic(path, (serde_json::to_string_pretty(value)? + "\n").as_bytes())
+    write_atomic(
+        path,
+        (serde_json::to_string_pretty(value)? + "\n").as_bytes(),
+    )
 }
 
 /// Read a JSON file.

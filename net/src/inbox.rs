@@ -189,8 +189,8 @@ impl Inbox {
 mod tests {
     use super::*;
     use crate::wire::{encode, DeliveryMsg, GrantMsg, StateMsg};
-    use common::delay::DelayProfile;
     use common::channel::DirectionConfig;
+    use common::delay::DelayProfile;
     use common::Side;
 
     fn msg(session: &str, seq: u64, x: f64, delay_s: f64) -> Vec<u8> {
@@ -237,7 +237,10 @@ mod tests {
         assert_eq!(inbox.release(0.100).seq, Some(0));
         assert_eq!(inbox.release(0.104).seq, Some(4));
         let h = inbox.release(0.105);
-        assert_eq!((h.x_m, h.seq, h.fresh), (Vec2::new(1.0, 0.0), Some(5), true));
+        assert_eq!(
+            (h.x_m, h.seq, h.fresh),
+            (Vec2::new(1.0, 0.0), Some(5), true)
+        );
         // Sample 5's duplicate was released at 0.105 too: stale.
         let r = inbox.report();
         assert_eq!(r.accepted, 4);
@@ -247,7 +250,11 @@ mod tests {
         assert_eq!(r.rejected.get("due"), Some(&2));
         assert_eq!(r.late, 0);
         // They arrived 100, 5, 4 and 2 ms before they were due.
-        assert!((r.arrival_lead_us.p50 - 4000.0).abs() < 1.0, "{:?}", r.arrival_lead_us);
+        assert!(
+            (r.arrival_lead_us.p50 - 4000.0).abs() < 1.0,
+            "{:?}",
+            r.arrival_lead_us
+        );
         // A sample due at a tick already read: late, used at the next one.
         assert_eq!(inbox.release(0.106).seq, Some(5));
         inbox.accept(&msg("s", 6, 6.0, 0.1), at(0.1065));
@@ -269,7 +276,13 @@ mod tests {
     #[test]
     fn grants_reach_the_lockstep_clock() {
         let clock = Arc::new(Lockstep::new(std::time::Duration::from_secs(1)));
-        let mut inbox = Inbox::new("s", 0.001, &channel(), Vec2::zeros(), Some((clock.clone(), 1.0)));
+        let mut inbox = Inbox::new(
+            "s",
+            0.001,
+            &channel(),
+            Vec2::zeros(),
+            Some((clock.clone(), 1.0)),
+        );
         inbox.accept(
             &encode(&GrantMsg {
                 session: "s".into(),

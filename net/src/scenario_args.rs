@@ -53,7 +53,8 @@ impl ScenarioArgs {
             .and_then(|p| p.parent().map(|d| d.to_path_buf()))
             .unwrap_or_default();
         let mut read = |name: &str| {
-            std::fs::read_to_string(base.join(name)).map_err(|e| format!("{}: {e}", base.join(name).display()))
+            std::fs::read_to_string(base.join(name))
+                .map_err(|e| format!("{}: {e}", base.join(name).display()))
         };
         let scenario = Scenario::from_toml_str_reading(&text, &self.set, &mut read)
             .with_context(|| format!("scenario {source}"))?;

@@ -213,9 +213,7 @@ pub fn decode_relayed(bytes: &[u8]) -> Result<Relayed, DecodeError> {
 }
 
 /// How the three programs keep time; all three must agree.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ClockMode {
     /// Wall-clock deadlines: the run takes its duration in real time.
@@ -435,7 +433,10 @@ mod tests {
     /// What an accepted state must satisfy, stated independently of `validate`.
     fn in_range(m: &StateMsg) -> bool {
         let ok = |v: &f64| v.is_finite() && v.abs() <= MAX_ABS_VALUE;
-        m.t_send_s.is_finite() && m.t_send_s >= 0.0 && m.x_m.iter().all(ok) && m.xd_m_s.iter().all(ok)
+        m.t_send_s.is_finite()
+            && m.t_send_s >= 0.0
+            && m.x_m.iter().all(ok)
+            && m.xd_m_s.iter().all(ok)
     }
 
     proptest! {

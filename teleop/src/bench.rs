@@ -315,7 +315,10 @@ fn bench_lockstep(runs: usize) -> Result<String> {
     let _ = writeln!(md, "| delays | lookahead (ticks m->s / s->m) | loop wall time (s) | x real time | whole `teleop run` (s) | identical to offline |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
     let cases: [(&str, Vec<String>); 3] = [
-        ("the paper's, Tm = 0.3 + 0.2 sin t, Ts = 1.1 + 0.2 sin t", vec![]),
+        (
+            "the paper's, Tm = 0.3 + 0.2 sin t, Ts = 1.1 + 0.2 sin t",
+            vec![],
+        ),
         (
             "10 ms constant both ways",
             vec![
@@ -334,14 +337,18 @@ fn bench_lockstep(runs: usize) -> Result<String> {
     for (name, sets) in cases {
         let sc = Scenario::from_toml_str(PAPER_TOML, &sets)?;
         let look = |from| {
-            channel_emulator::relay::lookahead_ticks(&common::channel::ChannelModel::new(&sc, from), sc.dt_s)
+            channel_emulator::relay::lookahead_ticks(
+                &common::channel::ChannelModel::new(&sc, from),
+                sc.dt_s,
+            )
         };
         let (lm, ls) = (look(common::Side::Master), look(common::Side::Slave));
         let loaded = LoadedScenario::new(sc, "bench".into());
         let (mut loop_s, mut total_s) = (Vec::new(), Vec::new());
         let mut identical = true;
         for _ in 0..runs {
-            let dir = std::env::temp_dir().join(format!("teleop-bench-lockstep-{}", std::process::id()));
+            let dir =
+                std::env::temp_dir().join(format!("teleop-bench-lockstep-{}", std::process::id()));
             let launch = run_cmd::Launch {
                 clock: ClockMode::Lockstep,
                 ..run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session())
@@ -368,7 +375,8 @@ fn bench_lockstep(runs: usize) -> Result<String> {
         }
         let l = med_range(&mut loop_s);
         let t = med_range(&mut total_s);
-        let _ = writeln!(
+        let _ =
+            writeln!(
             md,
             "| {name} | {lm} / {ls} | {:.3} [{:.3}, {:.3}] | {:.0} | {:.2} [{:.2}, {:.2}] | {} |",
             l.0, l.1, l.2,
@@ -456,7 +464,8 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
                     let now = clock.now_unix_ns();
                     if let Ok(m) = decode::<DeliveryMsg>(&sample.payload().to_bytes()) {
                         let epoch = *epoch_cell.lock().expect("epoch");
-                        let due = epoch as f64 + m.due_s * 1e9 - net::node::DEFAULT_RELAY_LEAD_S * 1e9;
+                        let due =
+                            epoch as f64 + m.due_s * 1e9 - net::node::DEFAULT_RELAY_LEAD_S * 1e9;
                         errors
                             .lock()
                             .expect("errors")
@@ -530,9 +539,8 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     })();
     let status = emu.wait()?;
     let mut r = result?;
-    let rep: channel_emulator::ChannelReport =
-        net::files::read_json(&dir.join("channel.json"))
-            .with_context(|| format!("the channel emulator wrote no report ({status})"))?;
+    let rep: channel_emulator::ChannelReport = net::files::read_json(&dir.join("channel.json"))
+        .with_context(|| format!("the channel emulator wrote no report ({status})"))?;
     r.completed = status.success() && rep.completed;
     r.pending = rep.master_to_slave.pending_at_end + rep.slave_to_master.pending_at_end;
     // Both directions together: take the worse of the two.

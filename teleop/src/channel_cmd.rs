@@ -5,9 +5,9 @@
 //! - `presets`: every space-link preset of `scenarios/links/` offline: its delay bounds,
 //!   condition (11) with its gains, and whether the run stays stable, into `REPORT.md`.
 
+use crate::sweep::{self, Criterion};
 use anyhow::{Context, Result};
 use common::channel::ChannelRecord;
-use crate::sweep::{self, Criterion};
 use common::metrics::StabilityCondition;
 use common::sim::{simulate, DelayModel};
 use net::exit::BadInput;
@@ -57,15 +57,15 @@ pub fn run(args: ChannelArgs) -> Result<()> {
 /// from its first copy on, a later copy is stale), or `None` if no intact copy was sent
 /// (lost, corrupted, dropped at the queue).
 fn applied(records: &[ChannelRecord], direction: &str) -> Vec<(f64, Option<f64>)> {
-    let mut v: Vec<&ChannelRecord> = records.iter().filter(|r| r.direction == direction).collect();
+    let mut v: Vec<&ChannelRecord> = records
+        .iter()
+        .filter(|r| r.direction == direction)
+        .collect();
     v.sort_by_key(|r| r.seq);
     v.iter()
         .map(|r| {
             let first = if r.corrupted == 1 { None } else { r.due_s };
-            let earliest = first
-                .into_iter()
-                .chain(r.duplicate_due_s)
-                .reduce(f64::min);
+            let earliest = first.into_iter().chain(r.duplicate_due_s).reduce(f64::min);
             (r.t_send_s, earliest.map(|d| d - r.t_send_s))
         })
         .collect()
@@ -116,7 +116,11 @@ fn record(dir: &Path) -> Result<()> {
             .as_table_mut()
             .context("delay is a table")?
             .insert(direction.into(), toml::Value::Table(delay));
-        println!("wrote {} ({} samples)", dir.join(&name).display(), rows.len());
+        println!(
+            "wrote {} ({} samples)",
+            dir.join(&name).display(),
+            rows.len()
+        );
     }
     // The traces now say when each sample arrives, and which never did: the replay's channel
     // keeps only the reorder rule (a perfect channel otherwise).
@@ -155,7 +159,10 @@ fn presets(dir: &Path, out: &Path) -> Result<()> {
     let _ = writeln!(md, "The last column is a 6 x 6 sweep of the master gains (Km from 10 to 2000 N/m, Bm from 0.5 to 60 N s/m, the rest as in the preset; `teleop sweep --scenario scenarios/links/<preset>.toml` draws the whole region): how many of the 36 points are stable, and at how many condition (11) holds.\n");
     let _ = writeln!(md, "| preset | Tm (s) | Ts (s) | condition (11): 2 Bm Bs vs Km Ks (Tm_bar² + Ts_bar²) | stable | tracking RMS last 5 s (mm) | samples lost m->s / s->m | sweep of (Km, Bm) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
-    println!("{:<22} {:>12} {:>12} {:>20} {:>8}", "preset", "Tm", "Ts", "condition (11)", "stable");
+    println!(
+        "{:<22} {:>12} {:>12} {:>20} {:>8}",
+        "preset", "Tm", "Ts", "condition (11)", "stable"
+    );
     for f in &files {
         let loaded = ScenarioArgs {
             scenario: Some(f.clone()),
@@ -195,13 +202,28 @@ fn presets(dir: &Path, out: &Path) -> Result<()> {
         // Where the paper's controller stays stable for this link: the sweep's grid of master
         // gains (continuous-delay model, the delay profile without the impairments).
         let (kms, bms) = (spaced(10.0, 2000.0, 6), spaced(0.5, 60.0, 6));
-        let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let threads = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
         let points = sweep::run_grid(sc, &kms, &bms, Criterion::DEFAULT, threads);
         let n_stable = points.iter().filter(|p| p.stable).count();
         let n_cond = points.iter().filter(|p| p.condition_holds).count();
-        let region = format!("{n_stable} of {} stable, (11) holds at {n_cond}", points.len());
-        println!("{name:<22} {:>12} {:>12} {:>20} {stable:>8}   sweep: {region}", bounds(&sc.tm), bounds(&sc.ts), if c.holds { "holds" } else { "fails" });
-        let _ = writeln!(md, "| `{name}` | {} | {} | {cond} | {stable} | {rms} | {lost} | {region} |", bounds(&sc.tm), bounds(&sc.ts));
+        let region = format!(
+            "{n_stable} of {} stable, (11) holds at {n_cond}",
+            points.len()
+        );
+        println!(
+            "{name:<22} {:>12} {:>12} {:>20} {stable:>8}   sweep: {region}",
+            bounds(&sc.tm),
+            bounds(&sc.ts),
+            if c.holds { "holds" } else { "fails" }
+        );
+        let _ = writeln!(
+            md,
+            "| `{name}` | {} | {} | {cond} | {stable} | {rms} | {lost} | {region} |",
+            bounds(&sc.tm),
+            bounds(&sc.ts)
+        );
     }
     let path = out.join("REPORT.md");
     std::fs::write(&path, &md).with_context(|| format!("writing {}", path.display()))?;
@@ -210,5 +232,7 @@ fn presets(dir: &Path, out: &Path) -> Result<()> {
 }
 
 fn spaced(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect()
+    (0..n)
+        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+        .collect()
 }

@@ -152,12 +152,26 @@ fn report_markdown(rows: &[(Case, LoadedScenario, SimSummary)]) -> String {
     let _ = writeln!(
         s,
         "- The discrete contact is {}: the walls' work on the slave is {} in every case.",
-        if all_passive { "passive" } else { "NOT passive everywhere" },
-        if all_passive { "negative" } else { "positive in some" }
+        if all_passive {
+            "passive"
+        } else {
+            "NOT passive everywhere"
+        },
+        if all_passive {
+            "negative"
+        } else {
+            "positive in some"
+        }
     );
     let worst = rows
         .iter()
-        .map(|(c, _, sm)| (c.what, sm.metrics.contact.force_tracking_rms_n, sm.metrics.contact.stats.peak_force_n))
+        .map(|(c, _, sm)| {
+            (
+                c.what,
+                sm.metrics.contact.force_tracking_rms_n,
+                sm.metrics.contact.stats.peak_force_n,
+            )
+        })
         .fold(("", 0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
     let sc = &rows[0].1.scenario;
     let (km, ks) = (sc.master.controller.k, sc.slave.controller.k);

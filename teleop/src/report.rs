@@ -5,8 +5,8 @@
 
 use crate::trajectory;
 use anyhow::{Context, Result};
-use common::scenario::{GravityMode, Scenario};
 use common::channel::ChannelRecord;
+use common::scenario::{GravityMode, Scenario};
 use common::sim::TrajectoryRow;
 use net::exit::BadInput;
 use plotters::coord::Shift;
@@ -552,15 +552,26 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
     let walls = d.scenario.environment.walls();
     // Each wall as a segment across the slave's part of the plane.
     let (lo, hi) = r.iter().fold(
-        (common::Vec2::repeat(f64::INFINITY), common::Vec2::repeat(f64::NEG_INFINITY)),
+        (
+            common::Vec2::repeat(f64::INFINITY),
+            common::Vec2::repeat(f64::NEG_INFINITY),
+        ),
         |(lo, hi), row| (lo.inf(&row.x_s), hi.sup(&row.x_s)),
     );
     let centre = (lo + hi) * 0.5;
     let half = ((hi - lo).norm() * 0.5).max(0.2) + 0.1;
     let mut path = vec![
-        line("slave x_s", RED, r.iter().map(|r| (r.x_s[0], r.x_s[1])).collect()),
+        line(
+            "slave x_s",
+            RED,
+            r.iter().map(|r| (r.x_s[0], r.x_s[1])).collect(),
+        ),
         with_kind(
-            line("master x_m", BLUE, r.iter().map(|r| (r.x_m[0], r.x_m[1])).collect()),
+            line(
+                "master x_m",
+                BLUE,
+                r.iter().map(|r| (r.x_m[0], r.x_m[1])).collect(),
+            ),
             Kind::Thin,
         ),
     ];
@@ -569,7 +580,12 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
         let foot = w.point_m + tangent * tangent.dot(&(centre - w.point_m));
         let (a, b) = (foot - tangent * half, foot + tangent * half);
         path.push(line(
-            &format!("wall {} (normal [{:.2}, {:.2}])", i + 1, w.normal[0], w.normal[1]),
+            &format!(
+                "wall {} (normal [{:.2}, {:.2}])",
+                i + 1,
+                w.normal[0],
+                w.normal[1]
+            ),
             GREY,
             vec![(a[0], a[1]), (b[0], b[1])],
         ));
@@ -582,7 +598,11 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
         .map(|row| {
             let t = row.t_s - ts.delay_s(row.t_s);
             let i = r.partition_point(|x| x.t_s <= t);
-            let fe = if t < 0.0 || i == 0 { common::Vec2::zeros() } else { r[i - 1].f_e };
+            let fe = if t < 0.0 || i == 0 {
+                common::Vec2::zeros()
+            } else {
+                r[i - 1].f_e
+            };
             (row.t_s, fe.dot(&n))
         })
         .collect();
@@ -605,12 +625,24 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
                     &format!("along wall 1's normal [{:.2}, {:.2}]", n[0], n[1]),
                     "force (N)",
                     vec![
-                        line("F_e . n (the wall on the slave)", RED, series_of(r, |r| r.f_e.dot(&n))),
+                        line(
+                            "F_e . n (the wall on the slave)",
+                            RED,
+                            series_of(r, |r| r.f_e.dot(&n)),
+                        ),
                         with_kind(
-                            line("F_e(t - Ts(t)) . n (what the operator should feel)", GREY, fe_delayed),
+                            line(
+                                "F_e(t - Ts(t)) . n (what the operator should feel)",
+                                GREY,
+                                fe_delayed,
+                            ),
                             Kind::Thin,
                         ),
-                        line("F_m . n (what the operator feels)", BLUE, series_of(r, |r| r.f_m.dot(&n))),
+                        line(
+                            "F_m . n (what the operator feels)",
+                            BLUE,
+                            series_of(r, |r| r.f_m.dot(&n)),
+                        ),
                     ],
                 ),
                 panel(
@@ -631,7 +663,10 @@ fn contact_figures(d: &RunData) -> Vec<Figure> {
 /// configured distribution predicts for the same number of samples.
 fn jitter_figure(d: &RunData, records: &[ChannelRecord]) -> Option<Figure> {
     let mut panels = Vec::new();
-    for (name, from) in [("master_to_slave", common::Side::Master), ("slave_to_master", common::Side::Slave)] {
+    for (name, from) in [
+        ("master_to_slave", common::Side::Master),
+        ("slave_to_master", common::Side::Slave),
+    ] {
         let cfg = d.scenario.channel.direction(from);
         if cfg.jitter_s <= 0.0 {
             continue;

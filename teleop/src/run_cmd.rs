@@ -8,17 +8,17 @@ use crate::output::{self, Provenance};
 use crate::trajectory;
 use anyhow::{bail, Context, Result};
 use channel_emulator::ChannelReport;
+use common::channel::ChannelRecord;
+use common::metrics::metrics_from_rows;
 use common::metrics::{max_deviation_m, RunMetrics};
 use common::scenario::Scenario;
-use common::metrics::metrics_from_rows;
 use common::sim::{simulate, DelayModel, TrajectoryRow};
-use common::channel::ChannelRecord;
 use net::arm_node::{ArmReport, ArmRow};
-use net::files::{read_csv, read_json};
 use net::clock::SleepStrategy;
-use net::wire::ClockMode;
+use net::files::{read_csv, read_json};
 use net::node::StopFlag;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
+use net::wire::ClockMode;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -476,7 +476,12 @@ fn direction(
         duplicated: emu.duplicated,
         corrupted_copies_relayed: emu.corrupted_copies_relayed,
         copies_published: emu.copies_published,
-        checksum_rejected: receiver.inbox.rejected.get("checksum").copied().unwrap_or(0),
+        checksum_rejected: receiver
+            .inbox
+            .rejected
+            .get("checksum")
+            .copied()
+            .unwrap_or(0),
         in_flight: emu.in_flight,
         received: receiver.inbox.accepted,
         late: receiver.inbox.late,
@@ -491,13 +496,12 @@ fn direction(
 
 /// How many samples differ in the model's columns between a run's records and the offline
 /// model's (a sample only one of them has counts too), and the first that does.
-fn channel_differences(
-    run: &[ChannelRecord],
-    offline: &[ChannelRecord],
-) -> (u64, Option<String>) {
+fn channel_differences(run: &[ChannelRecord], offline: &[ChannelRecord]) -> (u64, Option<String>) {
     use std::collections::BTreeMap;
     let by_key = |v: &[ChannelRecord]| -> BTreeMap<(String, u64), ChannelRecord> {
-        v.iter().map(|r| ((r.direction.clone(), r.seq), r.clone())).collect()
+        v.iter()
+            .map(|r| ((r.direction.clone(), r.seq), r.clone()))
+            .collect()
     };
     let (a, b) = (by_key(run), by_key(offline));
     let mut n = 0;
@@ -516,10 +520,7 @@ fn channel_differences(
 fn rows_differing(a: &[TrajectoryRow], b: &[TrajectoryRow]) -> u64 {
     let bits = |r: &TrajectoryRow| crate::trajectory::fields(r).map(f64::to_bits);
     a.len().abs_diff(b.len()) as u64
-        + a.iter()
-            .zip(b)
-            .filter(|(x, y)| bits(x) != bits(y))
-            .count() as u64
+        + a.iter().zip(b).filter(|(x, y)| bits(x) != bits(y)).count() as u64
 }
 
 /// Build the summary of a finished distributed run in `dir`.
@@ -659,7 +660,10 @@ fn print_run_summary(s: &RunSummary) {
             "  {name:<6} loop: {} ticks, {lateness}{}",
             t.ticks,
             if t.send_overflow > 0 {
-                format!("; {} states dropped at a full sender queue", t.send_overflow)
+                format!(
+                    "; {} states dropped at a full sender queue",
+                    t.send_overflow
+                )
             } else {
                 String::new()
             }

@@ -67,7 +67,8 @@ impl Criterion {
     /// counts as stable.
     pub fn judge(&self, rows: &[common::sim::TrajectoryRow], duration_s: f64) -> (f64, f64, bool) {
         let (peak, growth) = speed_growth(rows, duration_s);
-        let stable = peak < AT_REST_M_S || (growth <= self.max_growth && peak <= self.max_speed_m_s);
+        let stable =
+            peak < AT_REST_M_S || (growth <= self.max_growth && peak <= self.max_speed_m_s);
         (peak, growth, stable)
     }
 }

@@ -77,7 +77,11 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>> {
         .with_context(|| format!("reading the header of {}", path.display()))?;
     // Folders written before the force columns existed have the first 26: read them with
     // zero forces.
-    let present = if header.len() == 26 { 26 } else { COLUMNS.len() };
+    let present = if header.len() == 26 {
+        26
+    } else {
+        COLUMNS.len()
+    };
     for (i, c) in COLUMNS.iter().enumerate().take(present) {
         if header.get(i) != Some(*c) {
             anyhow::bail!(

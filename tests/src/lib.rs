@@ -170,9 +170,16 @@ pub fn assert_everything_delivered(s: &serde_json::Value) {
         let copies = num(s, &format!("channel.{dir}.copies_published"));
         let corrupted = num(s, &format!("channel.{dir}.corrupted_copies_relayed"));
         let received = num(s, &format!("channel.{dir}.received"));
-        assert_eq!(received, copies - corrupted, "{dir}: received {received} of {copies} copies ({corrupted} corrupted)");
+        assert_eq!(
+            received,
+            copies - corrupted,
+            "{dir}: received {received} of {copies} copies ({corrupted} corrupted)"
+        );
         let rejected = num(s, &format!("channel.{dir}.checksum_rejected"));
-        assert_eq!(rejected, corrupted, "{dir}: {rejected} rejected by checksum, {corrupted} corrupted copies relayed");
+        assert_eq!(
+            rejected, corrupted,
+            "{dir}: {rejected} rejected by checksum, {corrupted} corrupted copies relayed"
+        );
     }
 }
 

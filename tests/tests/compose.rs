@@ -160,7 +160,10 @@ fn paper_scenario_in_compose_matches_the_offline_run() {
 #[test]
 fn compose_without_the_image_says_what_to_run_first() {
     if !docker_answers() {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but no Docker engine answers");
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true but no Docker engine answers"
+        );
         return;
     }
     let name = format!("teleoptestnoimage{}", std::process::id());
@@ -180,8 +183,14 @@ fn compose_without_the_image_says_what_to_run_first() {
         .env("TELEOP_IMAGE", format!("{name}:missing"))
         .args(["-p", &name, "down", "--remove-orphans"])
         .output();
-    assert!(!out.status.success(), "compose up without an image succeeded: {text}");
-    assert!(text.contains("run docker/build.sh first"), "no hint to run docker/build.sh: {text}");
+    assert!(
+        !out.status.success(),
+        "compose up without an image succeeded: {text}"
+    );
+    assert!(
+        text.contains("run docker/build.sh first"),
+        "no hint to run docker/build.sh: {text}"
+    );
 }
 
 /// `CLOCK=lockstep`: the three containers in virtual time write the offline run, bit for bit.
@@ -208,7 +217,10 @@ fn lockstep_in_compose_equals_the_offline_run() {
     ]));
     let a = std::fs::read(project.dir().join("trajectory.csv")).unwrap();
     let b = std::fs::read(offline.join("trajectory.csv")).unwrap();
-    assert!(a == b, "the compose lockstep trajectory differs from the offline run's");
+    assert!(
+        a == b,
+        "the compose lockstep trajectory differs from the offline run's"
+    );
 }
 
 /// The README's secure compose command: certificates from `teleop certs`, the override file,

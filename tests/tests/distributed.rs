@@ -35,17 +35,31 @@ fn paper_scenario_over_zenoh_matches_the_offline_sampled_run() {
     let c = json(&dir.join("channel.json"));
     let epoch = num(&c, "epoch_unix_ns");
     let rows = channel(&dir);
-    let relayed: Vec<&ChannelRecord> = rows.iter().filter(|r| r.published_unix_ns.is_some()).collect();
-    assert_eq!(relayed.len(), 19_569 + 18_892, "samples relayed within the run");
+    let relayed: Vec<&ChannelRecord> = rows
+        .iter()
+        .filter(|r| r.published_unix_ns.is_some())
+        .collect();
+    assert_eq!(
+        relayed.len(),
+        19_569 + 18_892,
+        "samples relayed within the run"
+    );
     let mut errors: Vec<f64> = relayed.iter().filter_map(|r| r.error_us).collect();
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
-    assert!(median.abs() < 1000.0, "publication error: median {median} us");
+    assert!(
+        median.abs() < 1000.0,
+        "publication error: median {median} us"
+    );
     let before_due = relayed
         .iter()
         .filter(|r| (r.published_unix_ns.unwrap() as f64) < epoch + r.due_s.unwrap() * 1e9)
         .count();
-    assert!(before_due as f64 >= 0.99 * relayed.len() as f64, "{before_due} of {} before due", relayed.len());
+    assert!(
+        before_due as f64 >= 0.99 * relayed.len() as f64,
+        "{before_due} of {} before due",
+        relayed.len()
+    );
     let traj = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     assert_eq!(traj.lines().count(), 2002, "header and 2001 rows");
 }
@@ -83,21 +97,40 @@ fn the_same_seed_gives_the_same_channel_on_every_run() {
     let (s1, c1) = run("distributed-seed-a");
     let (_, c2) = run("distributed-seed-b");
     let off = scratch("distributed-seed-offline");
-    let mut a = vec!["sim", "--delay-model", "sampled", "--no-plots", "--out", off.to_str().unwrap()];
+    let mut a = vec![
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--out",
+        off.to_str().unwrap(),
+    ];
     a.extend(args);
     assert_success(&teleop(&a));
     let c0 = channel(&off);
     let model = |c: &[ChannelRecord]| c.iter().map(|r| r.model_part()).collect::<Vec<_>>();
     assert_eq!(c1.len(), 16_002);
-    assert_eq!(model(&c1), model(&c2), "two runs with one seed decided differently");
-    assert_eq!(model(&c1), model(&c0), "the run and the offline model decided differently");
+    assert_eq!(
+        model(&c1),
+        model(&c2),
+        "two runs with one seed decided differently"
+    );
+    assert_eq!(
+        model(&c1),
+        model(&c0),
+        "the run and the offline model decided differently"
+    );
     // About 5 % lost each way (8 001 samples: the binomial sigma of the count is 19).
     for d in ["master_to_slave", "slave_to_master"] {
         let lost = num(&s1, &format!("channel.{d}.lost_random"));
         assert!((lost - 400.0).abs() < 100.0, "{d}: lost {lost}");
     }
     // The jitter is drawn and applied: uniform on [0, 20 ms], mean about 10 ms.
-    let jitter: Vec<f64> = c1.iter().filter(|r| r.due_s.is_some()).map(|r| r.jitter_s).collect();
+    let jitter: Vec<f64> = c1
+        .iter()
+        .filter(|r| r.due_s.is_some())
+        .map(|r| r.jitter_s)
+        .collect();
     let mean = jitter.iter().sum::<f64>() / jitter.len() as f64;
     assert!((mean - 0.01).abs() < 0.0005, "mean jitter {mean} s");
     assert!(jitter.iter().all(|j| (0.0..0.02).contains(j)));
@@ -119,7 +152,7 @@ fn a_lossy_channel_loses_what_the_model_says_and_stays_on_its_twin() {
     assert_success(&out);
     let s = json(&dir.join("summary.json"));
     assert_run_matches_offline(&s);
-        tests::assert_everything_delivered(&s);
+    tests::assert_everything_delivered(&s);
     for d in ["master_to_slave", "slave_to_master"] {
         let samples = num(&s, &format!("channel.{d}.samples"));
         let lost = num(&s, &format!("channel.{d}.lost_random"));
@@ -154,6 +187,12 @@ fn a_netem_class_channel_in_real_time_matches_its_offline_model() {
     assert_run_matches_offline(&s);
     tests::assert_everything_delivered(&s);
     let m2s = &s["channel"]["master_to_slave"];
-    assert!(num(&s, "channel.master_to_slave.corrupted_copies_relayed") > 30.0, "{m2s}");
-    assert!(num(&s, "channel.master_to_slave.duplicated") > 10.0, "{m2s}");
+    assert!(
+        num(&s, "channel.master_to_slave.corrupted_copies_relayed") > 30.0,
+        "{m2s}"
+    );
+    assert!(
+        num(&s, "channel.master_to_slave.duplicated") > 10.0,
+        "{m2s}"
+    );
 }

@@ -213,22 +213,22 @@ fn garbage_on_the_live_topics_changes_nothing() {
             let payloads: Vec<Vec<u8>> = vec![
                 (0..(next() % 64)).map(|_| next() as u8).collect(), // random bytes
                 valid[..valid.len() / 2].to_vec(),                  // truncated
-                seal_as(99, valid[1], &valid[2..valid.len() - 4]), // another version
+                seal_as(99, valid[1], &valid[2..valid.len() - 4]),  // another version
                 {
                     let mut v = valid.clone();
                     let i = v.len() / 2;
                     v[i] ^= 0x10;
                     v
                 }, // a flipped bit
-                seal(valid[1], &valid[2..valid.len() - 6]), // a body cut short, sealed anew
+                seal(valid[1], &valid[2..valid.len() - 6]),         // a body cut short, sealed anew
                 enc(StateMsg {
                     x_m: [f64::NAN, 0.0],
                     ..good(&session, 2, 0.0)
                 }), // NaN
-                enc(good(&session, 2, 1e6)),                // absurd value
-                enc(good("someone-else", 3_000, 0.1)),      // another session
-                enc(good(&session, 90_000_000, 0.1)),       // from the future
-                valid.clone(),                              // a stale replay
+                enc(good(&session, 2, 1e6)),                        // absurd value
+                enc(good("someone-else", 3_000, 0.1)),              // another session
+                enc(good(&session, 90_000_000, 0.1)),               // from the future
+                valid.clone(),                                      // a stale replay
             ];
             for p in payloads {
                 z.put(&key, p).wait().unwrap();
@@ -250,7 +250,14 @@ fn garbage_on_the_live_topics_changes_nothing() {
     for arm in ["master", "slave"] {
         let r = json(&dir.join(format!("{arm}.json")));
         let rejected = &r["inbox"]["rejected"];
-        for reason in ["version", "checksum", "malformed", "value", "session", "time"] {
+        for reason in [
+            "version",
+            "checksum",
+            "malformed",
+            "value",
+            "session",
+            "time",
+        ] {
             assert!(
                 rejected[reason].as_u64().unwrap_or(0) > 0,
                 "{arm}: nothing rejected as {reason}: {rejected}"
@@ -262,7 +269,15 @@ fn garbage_on_the_live_topics_changes_nothing() {
         );
     }
     let c = json(&dir.join("channel.json"));
-    for reason in ["version", "checksum", "malformed", "value", "session", "time", "replay"] {
+    for reason in [
+        "version",
+        "checksum",
+        "malformed",
+        "value",
+        "session",
+        "time",
+        "replay",
+    ] {
         assert!(
             c["rejected"][reason].as_u64().unwrap_or(0) > 0,
             "emulator: nothing rejected as {reason}"

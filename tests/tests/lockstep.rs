@@ -9,7 +9,9 @@ use common::channel::ChannelRecord;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tests::{assert_run_matches_offline, assert_success, json, scratch, teleop, teleop_bin, workspace};
+use tests::{
+    assert_run_matches_offline, assert_success, json, scratch, teleop, teleop_bin, workspace,
+};
 
 /// The scenarios of the equality table: name, scenario file (None: the paper), overrides.
 const CASES: &[(&str, Option<&str>, &[&str])] = &[
@@ -98,12 +100,25 @@ fn lockstep_runs_equal_the_offline_sampled_model_bit_for_bit() {
         tests::assert_everything_delivered(&s);
         let a = std::fs::read(run.join("trajectory.csv")).unwrap();
         let b = std::fs::read(sim.join("trajectory.csv")).unwrap();
-        assert!(a == b, "{name}: trajectory.csv differs from the offline run's");
-        assert_eq!(model_columns(&run), model_columns(&sim), "{name}: channel decisions differ");
+        assert!(
+            a == b,
+            "{name}: trajectory.csv differs from the offline run's"
+        );
+        assert_eq!(
+            model_columns(&run),
+            model_columns(&sim),
+            "{name}: channel decisions differ"
+        );
         // The slave process measured the same contact as the offline slave.
         let off = json(&sim.join("summary.json"));
-        assert_eq!(s["contact"], off["contact"], "{name}: contact figures differ");
-        println!("{name}: identical, {:.2} s wall for the whole teleop run", wall.as_secs_f64());
+        assert_eq!(
+            s["contact"], off["contact"],
+            "{name}: contact figures differ"
+        );
+        println!(
+            "{name}: identical, {:.2} s wall for the whole teleop run",
+            wall.as_secs_f64()
+        );
     }
 }
 
@@ -116,7 +131,14 @@ fn a_killed_slave_does_not_hang_a_lockstep_run() {
     let dir = scratch("lockstep-kill");
     let child = Command::new(teleop_bin())
         .current_dir(workspace())
-        .args(["run", "--clock", "lockstep", "--no-plots", "--set", "run.duration_s=1000.0"])
+        .args([
+            "run",
+            "--clock",
+            "lockstep",
+            "--no-plots",
+            "--set",
+            "run.duration_s=1000.0",
+        ])
         .args(["--out", dir.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -124,14 +146,21 @@ fn a_killed_slave_does_not_hang_a_lockstep_run() {
         .unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
-    let killed = Command::new("pkill").args(["-KILL", "-f", "--", &pattern]).status().unwrap();
+    let killed = Command::new("pkill")
+        .args(["-KILL", "-f", "--", &pattern])
+        .status()
+        .unwrap();
     assert!(killed.success(), "no slave process matched {pattern}");
     let started = Instant::now();
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("the slave process failed"), "{stderr}");
-    assert!(started.elapsed() < Duration::from_secs(60), "took {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "took {:?}",
+        started.elapsed()
+    );
     let m = json(&dir.join("master.json"));
     assert!(
         m["link"]["outages"].as_u64().unwrap_or(0) >= 1,
@@ -151,7 +180,14 @@ fn a_stopped_slave_does_not_hang_a_lockstep_run() {
     let dir = scratch("lockstep-stop");
     let child = Command::new(teleop_bin())
         .current_dir(workspace())
-        .args(["run", "--clock", "lockstep", "--no-plots", "--set", "run.duration_s=1000.0"])
+        .args([
+            "run",
+            "--clock",
+            "lockstep",
+            "--no-plots",
+            "--set",
+            "run.duration_s=1000.0",
+        ])
         .args(["--out", dir.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -159,15 +195,24 @@ fn a_stopped_slave_does_not_hang_a_lockstep_run() {
         .unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
-    let stopped = Command::new("pkill").args(["-STOP", "-f", "--", &pattern]).status().unwrap();
+    let stopped = Command::new("pkill")
+        .args(["-STOP", "-f", "--", &pattern])
+        .status()
+        .unwrap();
     assert!(stopped.success(), "no slave process matched {pattern}");
     let started = Instant::now();
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    let _ = Command::new("pkill").args(["-KILL", "-f", "--", &pattern]).status();
+    let _ = Command::new("pkill")
+        .args(["-KILL", "-f", "--", &pattern])
+        .status();
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("slave"), "{stderr}");
-    assert!(started.elapsed() < Duration::from_secs(90), "took {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_secs(90),
+        "took {:?}",
+        started.elapsed()
+    );
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["completed"], false, "{s}");
 }

@@ -339,15 +339,30 @@ fn the_contact_scenario_touches_measures_and_stays_passive() {
         let first = num(&s, "contact.first_contact_s");
         // The hand's target crosses the ceiling, the slave follows Tm later: first contact at
         // 2.73 s (continuous) in the runs so far.
-        assert!((2.0..4.0).contains(&first), "{model}: first contact {first} s");
-        assert!(num(&s, "contact.time_in_contact_s") > 3.0, "{model}: {}", s["contact"]);
+        assert!(
+            (2.0..4.0).contains(&first),
+            "{model}: first contact {first} s"
+        );
+        assert!(
+            num(&s, "contact.time_in_contact_s") > 3.0,
+            "{model}: {}",
+            s["contact"]
+        );
         let peak = num(&s, "contact.peak_force_n");
         assert!((5.0..50.0).contains(&peak), "{model}: peak force {peak} N");
-        assert!(num(&s, "contact.wall_work_j") < 0.0, "{model}: the wall gave energy: {}", s["contact"]);
+        assert!(
+            num(&s, "contact.wall_work_j") < 0.0,
+            "{model}: the wall gave energy: {}",
+            s["contact"]
+        );
         // The ceiling is stiff: a millimetre or so, never more than 5 mm.
         assert!(num(&s, "contact.max_penetration_m") < 0.005);
         let (h, rows) = csv_numbers(&dir.join("trajectory.csv"));
-        let col = |n: &str| h.iter().position(|c| c == n).unwrap_or_else(|| panic!("no {n}"));
+        let col = |n: &str| {
+            h.iter()
+                .position(|c| c == n)
+                .unwrap_or_else(|| panic!("no {n}"))
+        };
         let (fe2, xs2) = (col("fe2"), col("xs2"));
         for r in &rows {
             // The wall pushes down (its normal) exactly when the slave is above x2 = 0.5 m.
@@ -368,11 +383,17 @@ fn teleop_contact_writes_its_report() {
     let out = teleop(&["contact", "--out", dir.to_str().unwrap()]);
     assert_success(&out);
     let text = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
-    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| ceiling") || l.starts_with("| floor")).collect();
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("| ceiling") || l.starts_with("| floor"))
+        .collect();
     assert_eq!(rows.len(), 5, "{text}");
     assert!(text.contains("The discrete contact is passive"), "{text}");
     for id in ["ceiling-known", "moon-floor-adaptive-filtered"] {
-        assert!(dir.join(id).join("plots/contact_forces.png").exists(), "{id}");
+        assert!(
+            dir.join(id).join("plots/contact_forces.png").exists(),
+            "{id}"
+        );
     }
 }
 
@@ -406,11 +427,19 @@ fn a_recorded_channel_replays_the_run() {
     ]));
     let (h, a) = csv_numbers(&run.join("trajectory.csv"));
     let (_, b) = csv_numbers(&replay.join("trajectory.csv"));
-    let skip = [h.iter().position(|c| c == "tm_s").unwrap(), h.iter().position(|c| c == "ts_s").unwrap()];
+    let skip = [
+        h.iter().position(|c| c == "tm_s").unwrap(),
+        h.iter().position(|c| c == "ts_s").unwrap(),
+    ];
     let differing = a
         .iter()
         .zip(&b)
-        .filter(|(x, y)| x.iter().zip(y.iter()).enumerate().any(|(i, (p, q))| !skip.contains(&i) && p.to_bits() != q.to_bits()))
+        .filter(|(x, y)| {
+            x.iter()
+                .zip(y.iter())
+                .enumerate()
+                .any(|(i, (p, q))| !skip.contains(&i) && p.to_bits() != q.to_bits())
+        })
         .count();
     assert_eq!(a.len(), b.len());
     assert_eq!(differing, 0, "the replay differs in {differing} rows");

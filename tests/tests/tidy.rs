@@ -16,7 +16,11 @@ fn graph(args: &[&str]) -> BTreeMap<String, String> {
         .args(args)
         .output()
         .expect("running cargo tree");
-    assert!(out.status.success(), "cargo tree: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "cargo tree: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| l.split_once('|'))
@@ -40,10 +44,23 @@ fn the_binary_and_the_tests_resolve_every_dependency_alike() {
     let drift: Vec<String> = bin
         .iter()
         .filter(|(p, f)| all.get(*p) != Some(f))
-        .map(|(p, f)| format!("{p}: teleop [{f}], tests [{}]", all.get(p).map_or("-", |s| s)))
+        .map(|(p, f)| {
+            format!(
+                "{p}: teleop [{f}], tests [{}]",
+                all.get(p).map_or("-", |s| s)
+            )
+        })
         .collect();
-    assert!(bin.len() > 100, "cargo tree listed only {} packages", bin.len());
-    assert!(drift.is_empty(), "features drift between the two README commands:\n{}", drift.join("\n"));
+    assert!(
+        bin.len() > 100,
+        "cargo tree listed only {} packages",
+        bin.len()
+    );
+    assert!(
+        drift.is_empty(),
+        "features drift between the two README commands:\n{}",
+        drift.join("\n")
+    );
 }
 
 fn rust_files(dir: &Path) -> Vec<PathBuf> {
@@ -72,8 +89,16 @@ fn code_lines(path: &Path) -> Vec<(usize, String)> {
 #[test]
 fn the_pure_core_does_no_io_and_keeps_no_time() {
     let forbidden = [
-        "zenoh", "tokio", "std::fs", "std::thread", "std::net", "SystemTime", "Instant", "std::io",
-        "println!", "eprintln!",
+        "zenoh",
+        "tokio",
+        "std::fs",
+        "std::thread",
+        "std::net",
+        "SystemTime",
+        "Instant",
+        "std::io",
+        "println!",
+        "eprintln!",
     ];
     let mut found = Vec::new();
     for f in rust_files(&workspace().join("common").join("src")) {
@@ -85,13 +110,25 @@ fn the_pure_core_does_no_io_and_keeps_no_time() {
             }
         }
     }
-    assert!(found.is_empty(), "common must stay pure:\n{}", found.join("\n"));
+    assert!(
+        found.is_empty(),
+        "common must stay pure:\n{}",
+        found.join("\n")
+    );
 }
 
 #[test]
 fn only_the_wire_module_names_the_codec() {
     let mut found = Vec::new();
-    for krate in ["common", "net", "master", "slave", "channel-emulator", "teleop", "tests"] {
+    for krate in [
+        "common",
+        "net",
+        "master",
+        "slave",
+        "channel-emulator",
+        "teleop",
+        "tests",
+    ] {
         for f in rust_files(&workspace().join(krate)) {
             if f.ends_with("net/src/wire.rs") || f.ends_with("tests/tests/tidy.rs") {
                 continue;
@@ -103,7 +140,11 @@ fn only_the_wire_module_names_the_codec() {
             }
         }
     }
-    assert!(found.is_empty(), "bincode outside net/src/wire.rs:\n{}", found.join("\n"));
+    assert!(
+        found.is_empty(),
+        "bincode outside net/src/wire.rs:\n{}",
+        found.join("\n")
+    );
 }
 
 /// The scenario built into the binary (inside the `common` crate, so it packages on its own)
@@ -112,5 +153,8 @@ fn only_the_wire_module_names_the_codec() {
 fn the_built_in_paper_scenario_is_the_file() {
     let built_in = std::fs::read(workspace().join("common/src/scenario/paper.toml")).unwrap();
     let file = std::fs::read(workspace().join("scenarios/paper.toml")).unwrap();
-    assert!(built_in == file, "common/src/scenario/paper.toml and scenarios/paper.toml differ: copy one onto the other");
+    assert!(
+        built_in == file,
+        "common/src/scenario/paper.toml and scenarios/paper.toml differ: copy one onto the other"
+    );
 }

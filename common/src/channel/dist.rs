@@ -87,7 +87,13 @@ impl JitterDistribution {
             JitterDistribution::Normal => normal_cdf(z),
             // The quantile is non-decreasing: invert it by bisection.
             _ => {
-                let below = |m: f64| if strict { self.quantile(m) < z } else { self.quantile(m) <= z };
+                let below = |m: f64| {
+                    if strict {
+                        self.quantile(m) < z
+                    } else {
+                        self.quantile(m) <= z
+                    }
+                };
                 let (mut a, mut b) = (0.0f64, 1.0f64);
                 for _ in 0..64 {
                     let m = 0.5 * (a + b);
@@ -178,9 +184,23 @@ mod tests {
 
     #[test]
     fn the_normal_quantile_inverts_the_cdf() {
-        for &p in &[1e-12, 1e-6, 0.001, 0.02, 0.3, 0.5, 0.7, 0.98, 0.999, 1.0 - 1e-9] {
+        for &p in &[
+            1e-12,
+            1e-6,
+            0.001,
+            0.02,
+            0.3,
+            0.5,
+            0.7,
+            0.98,
+            0.999,
+            1.0 - 1e-9,
+        ] {
             let z = normal_quantile(p);
-            assert!((normal_cdf(z) - p).abs() <= 1e-14 * p.max(1e-3), "p {p}: z {z}");
+            assert!(
+                (normal_cdf(z) - p).abs() <= 1e-14 * p.max(1e-3),
+                "p {p}: z {z}"
+            );
         }
         assert!((normal_quantile(0.975) - 1.959963984540054).abs() < 1e-12);
     }

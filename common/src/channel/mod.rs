@@ -465,21 +465,34 @@ impl ChannelModel {
     /// Advance the chain through `seq` (and every number before it not yet seen).
     fn step(&mut self, seq: u64) -> Step {
         let c = &self.config;
-        let sequential = c.jitter_correlation > 0.0 || c.loss_correlation > 0.0 || c.gilbert_elliott.is_some();
+        let sequential =
+            c.jitter_correlation > 0.0 || c.loss_correlation > 0.0 || c.gilbert_elliott.is_some();
         let mut out = Step {
             jitter_u: 0.0,
             lost: false,
         };
-        let first = if sequential { self.chain.next_seq.min(seq) } else { seq };
+        let first = if sequential {
+            self.chain.next_seq.min(seq)
+        } else {
+            seq
+        };
         for s in first..=seq {
             let d = SampleDraws::of(c.seed, self.from, s);
             let jitter_u = self.chain.jitter.next(d.uniform(Draw::Jitter));
             let lost = match c.gilbert_elliott {
                 Some(ge) => {
-                    let loss_p = if self.chain.ge_bad { ge.one_minus_h } else { ge.one_minus_k };
+                    let loss_p = if self.chain.ge_bad {
+                        ge.one_minus_h
+                    } else {
+                        ge.one_minus_k
+                    };
                     let lost = d.uniform(Draw::Loss) < loss_p;
                     let t = d.uniform(Draw::GeTransition);
-                    self.chain.ge_bad = if self.chain.ge_bad { t >= ge.r } else { t < ge.p };
+                    self.chain.ge_bad = if self.chain.ge_bad {
+                        t >= ge.r
+                    } else {
+                        t < ge.p
+                    };
                     lost
                 }
                 None => self.chain.loss.next(d.uniform(Draw::Loss)) < c.loss_probability,
@@ -575,7 +588,11 @@ impl ChannelModel {
                 t_send_s
             }
         };
-        decision.jitter_s = if c.jitter_s > 0.0 { jitter(step.jitter_u) } else { 0.0 };
+        decision.jitter_s = if c.jitter_s > 0.0 {
+            jitter(step.jitter_u)
+        } else {
+            0.0
+        };
         decision.due_s = self.enqueue(t_send_s, ready(decision.jitter_s));
         if decision.due_s.is_none() {
             decision.lost = Some(Fate::LostQueue);
@@ -584,7 +601,11 @@ impl ChannelModel {
         decision.corrupted = d.uniform(Draw::Corrupt) < c.corrupt_probability;
         decision.corrupt_bit_draw = d.bits(Draw::CorruptBit);
         if copies == 2 {
-            let j = if c.jitter_s > 0.0 { jitter(d.uniform(Draw::DuplicateJitter)) } else { 0.0 };
+            let j = if c.jitter_s > 0.0 {
+                jitter(d.uniform(Draw::DuplicateJitter))
+            } else {
+                0.0
+            };
             decision.duplicate_due_s = self.enqueue(t_send_s, ready(j));
         }
         decision
@@ -627,7 +648,17 @@ pub struct ChannelRecord {
 }
 
 /// The model's columns of a record, bit for bit: equal for the same scenario and seed.
-pub type ModelColumns = (String, u64, u64, u64, u64, Option<u64>, Fate, Option<u64>, u8);
+pub type ModelColumns = (
+    String,
+    u64,
+    u64,
+    u64,
+    u64,
+    Option<u64>,
+    Fate,
+    Option<u64>,
+    u8,
+);
 
 impl ChannelRecord {
     /// The model's part of a row.
@@ -698,7 +729,11 @@ mod tests {
     #[test]
     fn a_perfect_channel_delivers_at_t_send_plus_t_of_t_send() {
         let delay = paper_tm();
-        let mut d = model(Side::Master, delay.clone(), config(0.0, 0.0, Reorder::KeepOrder, 1));
+        let mut d = model(
+            Side::Master,
+            delay.clone(),
+            config(0.0, 0.0, Reorder::KeepOrder, 1),
+        );
         for i in 0..1000 {
             let t = i as f64 * 0.01;
             let dec = d.decide(i, t);
@@ -709,7 +744,11 @@ mod tests {
 
     #[test]
     fn loss_rate_is_close_to_the_configured_probability() {
-        let mut d = model(Side::Master, constant(0.1), config(0.1, 0.0, Reorder::KeepOrder, 7));
+        let mut d = model(
+            Side::Master,
+            constant(0.1),
+            config(0.1, 0.0, Reorder::KeepOrder, 7),
+        );
         let n = 100_000;
         let lost = (0..n)
             .filter(|i| d.decide(*i, *i as f64 * 1e-3).lost.is_some())
@@ -723,7 +762,13 @@ mod tests {
     /// which samples were decided before it or in which order directions were created.
     #[test]
     fn fates_are_a_function_of_seed_direction_and_sequence_number() {
-        let mk = |seed| model(Side::Slave, constant(0.5), config(0.2, 0.05, Reorder::Allow, seed));
+        let mk = |seed| {
+            model(
+                Side::Slave,
+                constant(0.5),
+                config(0.2, 0.05, Reorder::Allow, seed),
+            )
+        };
         let all: Vec<Decision> = {
             let mut m = mk(7);
             (0..2000).map(|i| m.decide(i, i as f64 * 1e-3)).collect()
@@ -754,7 +799,12 @@ mod tests {
             jitter_s: 0.02,
             jitter_distribution: JitterDistribution::Normal,
             jitter_correlation: 0.6,
-            gilbert_elliott: Some(GilbertElliott { p: 0.05, r: 0.3, one_minus_h: 0.8, one_minus_k: 0.01 }),
+            gilbert_elliott: Some(GilbertElliott {
+                p: 0.05,
+                r: 0.3,
+                one_minus_h: 0.8,
+                one_minus_k: 0.01,
+            }),
             reorder: Reorder::Allow,
             ..DirectionConfig::default()
         };
@@ -786,7 +836,12 @@ mod tests {
             start_s: 1.0,
             end_s: 2.0,
         }];
-        let mut d = ChannelModel::with(Side::Master, constant(0.1), config(0.5, 0.0, Reorder::KeepOrder, 1), outages);
+        let mut d = ChannelModel::with(
+            Side::Master,
+            constant(0.1),
+            config(0.5, 0.0, Reorder::KeepOrder, 1),
+            outages,
+        );
         for i in 0..3000u64 {
             let t = i as f64 * 1e-3;
             let dec = d.decide(i, t);
@@ -806,7 +861,12 @@ mod tests {
 
     #[test]
     fn the_lower_and_upper_bounds_hold_for_every_sample() {
-        for dist in [JitterDistribution::Uniform, JitterDistribution::Normal, JitterDistribution::Pareto, JitterDistribution::Paretonormal] {
+        for dist in [
+            JitterDistribution::Uniform,
+            JitterDistribution::Normal,
+            JitterDistribution::Pareto,
+            JitterDistribution::Paretonormal,
+        ] {
             let c = DirectionConfig {
                 jitter_s: 0.02,
                 jitter_distribution: dist,
@@ -836,8 +896,17 @@ mod tests {
 
     /// The jitter draws of `c`, in sequence order (a constant 1 s delay, no loss).
     fn jitters(c: DirectionConfig) -> Vec<f64> {
-        let mut m = model(Side::Master, constant(1.0), DirectionConfig { reorder: Reorder::Allow, ..c });
-        (0..N).map(|i| m.decide(i, i as f64 * 1e-3).jitter_s).collect()
+        let mut m = model(
+            Side::Master,
+            constant(1.0),
+            DirectionConfig {
+                reorder: Reorder::Allow,
+                ..c
+            },
+        );
+        (0..N)
+            .map(|i| m.decide(i, i as f64 * 1e-3).jitter_s)
+            .collect()
     }
 
     /// The Kolmogorov-Smirnov statistic of `x / scale` against `dist` (with its atoms: the
@@ -845,7 +914,15 @@ mod tests {
     fn ks(x: &[f64], scale: f64, dist: JitterDistribution) -> f64 {
         // Dividing by the scale rounds: put the clipped draws back on the atoms exactly.
         let (lo, hi) = dist.range();
-        let snap = |v: f64| if (v - hi).abs() < 1e-9 { hi } else if (v - lo).abs() < 1e-9 { lo } else { v };
+        let snap = |v: f64| {
+            if (v - hi).abs() < 1e-9 {
+                hi
+            } else if (v - lo).abs() < 1e-9 {
+                lo
+            } else {
+                v
+            }
+        };
         let mut z: Vec<f64> = x.iter().map(|v| snap(v / scale)).collect();
         z.sort_by(f64::total_cmp);
         let n = z.len() as f64;
@@ -886,7 +963,12 @@ mod tests {
     #[test]
     fn the_realised_jitter_has_its_distribution() {
         // KS critical value at alpha = 0.001 for n = 100 000: 1.95 / sqrt(n) = 0.0062.
-        for dist in [JitterDistribution::Uniform, JitterDistribution::Normal, JitterDistribution::Pareto, JitterDistribution::Paretonormal] {
+        for dist in [
+            JitterDistribution::Uniform,
+            JitterDistribution::Normal,
+            JitterDistribution::Pareto,
+            JitterDistribution::Paretonormal,
+        ] {
             for rho in [0.0, 0.5] {
                 let x = jitters(DirectionConfig {
                     seed: 5,
@@ -901,7 +983,11 @@ mod tests {
                 let d = ks(&x, 0.02, dist);
                 assert!(d < limit, "{dist:?}, rho {rho}: KS statistic {d}");
                 // The same test catches a wrong distribution.
-                let other = if dist == JitterDistribution::Normal { JitterDistribution::Paretonormal } else { JitterDistribution::Normal };
+                let other = if dist == JitterDistribution::Normal {
+                    JitterDistribution::Paretonormal
+                } else {
+                    JitterDistribution::Normal
+                };
                 assert!(ks(&x, 0.02, other) > 0.05, "{dist:?} passes as {other:?}");
             }
         }
@@ -911,7 +997,12 @@ mod tests {
     fn successive_jitter_draws_have_the_configured_correlation() {
         // The standard error of a lag-1 correlation estimate over 100 000 samples is about
         // (1 - rho^2) / sqrt(n) < 0.0032; 0.015 is more than 4 of them.
-        for dist in [JitterDistribution::Uniform, JitterDistribution::Normal, JitterDistribution::Pareto, JitterDistribution::Paretonormal] {
+        for dist in [
+            JitterDistribution::Uniform,
+            JitterDistribution::Normal,
+            JitterDistribution::Pareto,
+            JitterDistribution::Paretonormal,
+        ] {
             for rho in [0.0, 0.25, 0.75] {
                 let x = jitters(DirectionConfig {
                     seed: 9,
@@ -923,10 +1014,16 @@ mod tests {
                 // The rank correlation is the configured one for every distribution; for the
                 // uniform it is also the correlation coefficient itself.
                 let spearman = lag1_correlation(&ranks(&x));
-                assert!((spearman - rho).abs() < 0.015, "{dist:?}: configured {rho}, realised {spearman}");
+                assert!(
+                    (spearman - rho).abs() < 0.015,
+                    "{dist:?}: configured {rho}, realised {spearman}"
+                );
                 if dist == JitterDistribution::Uniform {
                     let pearson = lag1_correlation(&x);
-                    assert!((pearson - rho).abs() < 0.015, "uniform: configured {rho}, realised {pearson}");
+                    assert!(
+                        (pearson - rho).abs() < 0.015,
+                        "uniform: configured {rho}, realised {pearson}"
+                    );
                 }
             }
         }
@@ -935,7 +1032,9 @@ mod tests {
     /// Lost (1) or not (0), sample by sample.
     fn losses(c: DirectionConfig) -> Vec<bool> {
         let mut m = model(Side::Slave, constant(0.2), c);
-        (0..N).map(|i| m.decide(i, i as f64 * 1e-3).lost.is_some()).collect()
+        (0..N)
+            .map(|i| m.decide(i, i as f64 * 1e-3).lost.is_some())
+            .collect()
     }
 
     fn bursts(lost: &[bool]) -> Vec<usize> {
@@ -956,24 +1055,50 @@ mod tests {
     fn gilbert_elliott_loses_what_the_theory_says() {
         // The simple Gilbert model (loss only in bad, always there): loss rate p / (p + r),
         // mean burst 1 / r. Then netem's full four parameters: (r (1-k) + p (1-h)) / (p + r).
-        let simple = GilbertElliott { p: 0.01, r: 0.1, one_minus_h: 1.0, one_minus_k: 0.0 };
-        let full = GilbertElliott { p: 0.01, r: 0.1, one_minus_h: 0.7, one_minus_k: 0.001 };
+        let simple = GilbertElliott {
+            p: 0.01,
+            r: 0.1,
+            one_minus_h: 1.0,
+            one_minus_k: 0.0,
+        };
+        let full = GilbertElliott {
+            p: 0.01,
+            r: 0.1,
+            one_minus_h: 0.7,
+            one_minus_k: 0.001,
+        };
         for ge in [simple, full] {
-            let lost = losses(DirectionConfig { seed: 3, gilbert_elliott: Some(ge), ..DirectionConfig::default() });
+            let lost = losses(DirectionConfig {
+                seed: 3,
+                gilbert_elliott: Some(ge),
+                ..DirectionConfig::default()
+            });
             let rate = lost.iter().filter(|l| **l).count() as f64 / N as f64;
             // The chain's mixing time is 1 / (p + r) = 9 samples, so the rate's standard error
             // is about sqrt(rate (1 - rate) * 2 * 9 / n) = 0.0039 here; 0.012 is 3 of them.
-            assert!((rate - ge.mean_loss()).abs() < 0.012, "{ge:?}: rate {rate}, theory {}", ge.mean_loss());
+            assert!(
+                (rate - ge.mean_loss()).abs() < 0.012,
+                "{ge:?}: rate {rate}, theory {}",
+                ge.mean_loss()
+            );
             if ge == simple {
                 let b = bursts(&lost);
                 let mean = b.iter().sum::<usize>() as f64 / b.len() as f64;
                 // About 830 bursts of mean 10 and standard deviation 9.5: the mean's standard
                 // error is 0.33; 1.2 is more than 3 of them.
-                assert!((mean - 1.0 / ge.r).abs() < 1.2, "mean burst {mean}, theory {}", 1.0 / ge.r);
+                assert!(
+                    (mean - 1.0 / ge.r).abs() < 1.2,
+                    "mean burst {mean}, theory {}",
+                    1.0 / ge.r
+                );
             }
         }
         // Independent loss at the same mean rate makes much shorter bursts.
-        let lost = losses(DirectionConfig { seed: 3, loss_probability: simple.mean_loss(), ..DirectionConfig::default() });
+        let lost = losses(DirectionConfig {
+            seed: 3,
+            loss_probability: simple.mean_loss(),
+            ..DirectionConfig::default()
+        });
         let b = bursts(&lost);
         let mean = b.iter().sum::<usize>() as f64 / b.len() as f64;
         assert!(mean < 1.2, "independent loss bursts of {mean}");
@@ -981,19 +1106,32 @@ mod tests {
 
     #[test]
     fn correlated_loss_keeps_its_rate_and_makes_bursts() {
-        let lost = losses(DirectionConfig { seed: 4, loss_probability: 0.05, loss_correlation: 0.9, ..DirectionConfig::default() });
+        let lost = losses(DirectionConfig {
+            seed: 4,
+            loss_probability: 0.05,
+            loss_correlation: 0.9,
+            ..DirectionConfig::default()
+        });
         let rate = lost.iter().filter(|l| **l).count() as f64 / N as f64;
         // The copula keeps the marginal: the rate is the configured one (the standard error
         // grows with the correlation, to about 0.003 here); netem's scheme would not.
         assert!((rate - 0.05).abs() < 0.01, "rate {rate}");
         let b = bursts(&lost);
         let mean = b.iter().sum::<usize>() as f64 / b.len() as f64;
-        assert!(mean > 2.0, "bursts of {mean} with a loss correlation of 0.9");
+        assert!(
+            mean > 2.0,
+            "bursts of {mean} with a loss correlation of 0.9"
+        );
     }
 
     #[test]
     fn duplicate_and_corrupt_rates_are_the_configured_ones() {
-        let c = DirectionConfig { seed: 6, duplicate_probability: 0.02, corrupt_probability: 0.01, ..DirectionConfig::default() };
+        let c = DirectionConfig {
+            seed: 6,
+            duplicate_probability: 0.02,
+            corrupt_probability: 0.01,
+            ..DirectionConfig::default()
+        };
         let mut m = model(Side::Master, constant(0.1), c);
         let (mut dup, mut bad) = (0u64, 0u64);
         for i in 0..N {
@@ -1003,7 +1141,14 @@ mod tests {
             // A corrupted only copy is the sample's fate; with a clean duplicate it arrives.
             if d.corrupted {
                 let fate = d.fate(1e9);
-                assert_eq!(fate, if d.duplicate_due_s.is_some() { Fate::Delivered } else { Fate::Corrupted });
+                assert_eq!(
+                    fate,
+                    if d.duplicate_due_s.is_some() {
+                        Fate::Delivered
+                    } else {
+                        Fate::Corrupted
+                    }
+                );
             }
         }
         // Binomial standard errors: 44 and 31 samples; 5 of them.
@@ -1015,16 +1160,27 @@ mod tests {
     fn a_rate_limit_serialises_and_queues() {
         // 100-byte packets at 400 kbit/s: 2 ms each, so 1 kHz samples queue up without end,
         // each 1 ms later than the one before, until the limit drops the excess.
-        let c = DirectionConfig { seed: 1, rate_bits_s: Some(400e3), limit_packets: Some(100), ..DirectionConfig::default() };
+        let c = DirectionConfig {
+            seed: 1,
+            rate_bits_s: Some(400e3),
+            limit_packets: Some(100),
+            ..DirectionConfig::default()
+        };
         let mut m = model(Side::Master, constant(0.05), c);
         let d: Vec<Decision> = (0..2000).map(|i| m.decide(i, i as f64 * 1e-3)).collect();
         assert!((d[0].due_s.unwrap() - 0.052).abs() < 1e-12, "{:?}", d[0]);
-        let first_drop = d.iter().position(|x| x.lost == Some(Fate::LostQueue)).expect("drops");
+        let first_drop = d
+            .iter()
+            .position(|x| x.lost == Some(Fate::LostQueue))
+            .expect("drops");
         // Copy i is due 52 ms + 2 i ms; at t_i = i ms the copies still waiting are those with
         // j > i / 2 - 26, i / 2 + 26 of them: 100 at i = 148.
         assert_eq!(first_drop, 148);
         let delivered = d.iter().filter(|x| x.due_s.is_some()).count();
         // In the long run the link carries one copy every 2 ms: half the samples.
-        assert!((delivered as f64 - 1000.0).abs() < 120.0, "{delivered} delivered");
+        assert!(
+            (delivered as f64 - 1000.0).abs() < 120.0,
+            "{delivered} delivered"
+        );
     }
 }

@@ -101,7 +101,9 @@ impl<'a> Words<'a> {
 
 fn split_number(s: &str) -> (&str, &str) {
     let end = s
-        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '-' || c == '+'))
+        .find(|c: char| {
+            !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '-' || c == '+')
+        })
         .unwrap_or(s.len());
     // An exponent letter followed by a unit letter (e.g. "1e" in "1ms" cannot happen); keep
     // it simple: a trailing 'e' is part of the unit if no digit follows.
@@ -146,6 +148,7 @@ fn fraction(w: &Words, i: usize, s: &str) -> Result<f64, NetemError> {
 }
 
 fn rate_bits_s(w: &Words, i: usize, s: &str) -> Result<f64, NetemError> {
+    const UNITS: &str = "bit, kbit, mbit, gbit, bps, kbps, mbps, gbps";
     let (n, unit) = split_number(s);
     let v = number(w, i, n)?;
     let scale = match unit.to_ascii_lowercase().as_str() {
@@ -157,12 +160,7 @@ fn rate_bits_s(w: &Words, i: usize, s: &str) -> Result<f64, NetemError> {
         "kbps" => 8e3,
         "mbps" => 8e6,
         "gbps" => 8e9,
-        other => {
-            return Err(w.err(
-                i,
-                format!("unknown rate unit {other:?} (bit, kbit, mbit, gbit, bps, kbps, mbps, gbps)"),
-            ))
-        }
+        other => return Err(w.err(i, format!("unknown rate unit {other:?} ({UNITS})"))),
     };
     if v == 0.0 {
         return Err(w.err(i, "a rate must be > 0"));
@@ -309,7 +307,11 @@ pub fn parse(line: &str) -> Result<NetemSpec, NetemError> {
         }
     }
     if spec.distribution.is_some() && spec.jitter_s.is_none() {
-        let i = w.words.iter().position(|x| *x == "distribution").unwrap_or(0);
+        let i = w
+            .words
+            .iter()
+            .position(|x| *x == "distribution")
+            .unwrap_or(0);
         return Err(w.err(i, "a distribution needs a jitter: delay TIME JITTER"));
     }
     Ok(spec)
@@ -321,8 +323,10 @@ mod tests {
 
     #[test]
     fn the_issues_example_parses_into_its_numbers() {
-        let s = parse("delay 300ms 20ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% duplicate 0.5%")
-            .unwrap();
+        let s = parse(
+            "delay 300ms 20ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% duplicate 0.5%",
+        )
+        .unwrap();
         assert_eq!(s.delay_s, Some(0.3));
         assert_eq!(s.jitter_s, Some(0.02));
         assert_eq!(s.jitter_correlation, Some(0.25));
@@ -364,7 +368,11 @@ mod tests {
         ];
         for (line, position, token) in cases {
             let e = parse(line).unwrap_err();
-            assert_eq!((e.position, e.token.as_str()), (position, token), "{line}: {e}");
+            assert_eq!(
+                (e.position, e.token.as_str()),
+                (position, token),
+                "{line}: {e}"
+            );
         }
     }
 }

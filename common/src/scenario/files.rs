@@ -22,7 +22,10 @@ pub fn resolve_files(
         if t.get("kind").and_then(|k| k.as_str()) != Some("trace-file") {
             continue;
         }
-        if let Some(extra) = t.keys().find(|k| !["kind", "file", "mode"].contains(&k.as_str())) {
+        if let Some(extra) = t
+            .keys()
+            .find(|k| !["kind", "file", "mode"].contains(&k.as_str()))
+        {
             return Err(invalid(
                 format!("{key}.{extra}"),
                 "unknown key of a trace-file profile (kind, file, mode)",
@@ -33,7 +36,10 @@ pub fn resolve_files(
             .and_then(|f| f.as_str())
             .ok_or_else(|| invalid(format!("{key}.file"), "required: the CSV file of the trace"))?
             .to_string();
-        let mode = t.get("mode").and_then(|m| m.as_str()).unwrap_or("interpolate");
+        let mode = t
+            .get("mode")
+            .and_then(|m| m.as_str())
+            .unwrap_or("interpolate");
         let per_packet = match mode {
             "interpolate" => false,
             "per-packet" => true,
@@ -105,19 +111,25 @@ pub fn parse_trace_csv(text: &str, need_time: bool) -> Result<Vec<(f64, Option<f
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, header) = lines.next().ok_or("empty: expected a header line with delay_s")?;
+    let (_, header) = lines
+        .next()
+        .ok_or("empty: expected a header line with delay_s")?;
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     let col = |name: &str| cols.iter().position(|c| *c == name);
     let d = col("delay_s").ok_or_else(|| format!("no delay_s column in the header {header:?}"))?;
     let t = col("t_s");
     if need_time && t.is_none() {
-        return Err(format!("no t_s column in the header {header:?} (needed to interpolate)"));
+        return Err(format!(
+            "no t_s column in the header {header:?} (needed to interpolate)"
+        ));
     }
     let mut out = Vec::new();
     for (n, line) in lines {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let num = |i: usize, what: &str| -> Result<f64, String> {
-            let s = f.get(i).ok_or_else(|| format!("line {}: no {what}", n + 1))?;
+            let s = f
+                .get(i)
+                .ok_or_else(|| format!("line {}: no {what}", n + 1))?;
             s.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
@@ -164,12 +176,22 @@ mod tests {
 
     #[test]
     fn bad_trace_files_name_the_line() {
-        assert!(parse_trace_csv("delay_s\n0.1\n", true).unwrap_err().contains("t_s"));
-        assert!(parse_trace_csv("t_s,delay_s\n0,abc\n", true).unwrap_err().contains("line 2"));
-        assert!(parse_trace_csv("t_s,delay_s\n", true).unwrap_err().contains("no rows"));
+        assert!(parse_trace_csv("delay_s\n0.1\n", true)
+            .unwrap_err()
+            .contains("t_s"));
+        assert!(parse_trace_csv("t_s,delay_s\n0,abc\n", true)
+            .unwrap_err()
+            .contains("line 2"));
+        assert!(parse_trace_csv("t_s,delay_s\n", true)
+            .unwrap_err()
+            .contains("no rows"));
         let mut table: toml::Table =
-            toml::from_str("[delay.master_to_slave]\nkind = \"trace-file\"\nfile = \"x.csv\"\n").unwrap();
+            toml::from_str("[delay.master_to_slave]\nkind = \"trace-file\"\nfile = \"x.csv\"\n")
+                .unwrap();
         let e = resolve_files(&mut table, &mut |_| Err("not found".into())).unwrap_err();
-        assert!(e.to_string().starts_with("delay.master_to_slave.file:"), "{e}");
+        assert!(
+            e.to_string().starts_with("delay.master_to_slave.file:"),
+            "{e}"
+        );
     }
 }

@@ -11,7 +11,7 @@ mod overrides;
 mod raw;
 mod validate;
 
-pub use files::{resolve_files, parse_trace_csv};
+pub use files::{parse_trace_csv, resolve_files};
 pub use overrides::apply_override;
 pub use raw::*;
 
@@ -57,7 +57,6 @@ pub(crate) fn invalid(key: impl Into<String>, message: impl Into<String>) -> Sce
         message: message.into(),
     }
 }
-
 
 /// One side, validated.
 #[derive(Debug, Clone, PartialEq)]
@@ -199,7 +198,9 @@ impl Scenario {
     pub fn arm_side(&self, side: Side) -> ArmSide {
         match side {
             Side::Master => self.master.arm_side(self.operator, Environment::none()),
-            Side::Slave => self.slave.arm_side(Operator::None, self.environment.clone()),
+            Side::Slave => self
+                .slave
+                .arm_side(Operator::None, self.environment.clone()),
         }
     }
 

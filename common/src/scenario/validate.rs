@@ -66,7 +66,6 @@ impl Scenario {
             raw,
         })
     }
-
 }
 
 fn finite(key: &str, v: f64) -> Result<f64, ScenarioError> {
@@ -393,7 +392,10 @@ impl Layer {
         fn set<T>(slot: &mut Keyed<T>, v: Option<T>, nkey: &str) -> Result<(), ScenarioError> {
             if let Some(v) = v {
                 if let Some((_, key)) = slot {
-                    return Err(invalid(key.clone(), format!("also given by {nkey}: give it once")));
+                    return Err(invalid(
+                        key.clone(),
+                        format!("also given by {nkey}: give it once"),
+                    ));
                 }
                 *slot = Some((v, nkey.to_string()));
             }
@@ -418,7 +420,11 @@ impl Layer {
         set(&mut l.jitter_distribution, spec.distribution, &nkey)?;
         set(&mut l.jitter_correlation, spec.jitter_correlation, &nkey)?;
         set(&mut l.loss_probability, spec.loss.map(|x| x.0), &nkey)?;
-        set(&mut l.loss_correlation, spec.loss.map(|x| x.1).filter(|c| *c > 0.0), &nkey)?;
+        set(
+            &mut l.loss_correlation,
+            spec.loss.map(|x| x.1).filter(|c| *c > 0.0),
+            &nkey,
+        )?;
         set(
             &mut l.gilbert_elliott,
             spec.gemodel.map(|g| RawGilbertElliott {
@@ -468,11 +474,18 @@ impl Layer {
         let prob = |v: &Keyed<f64>, open: bool| -> Result<f64, ScenarioError> {
             let Some((v, key)) = v else { return Ok(0.0) };
             finite(key, *v)?;
-            let ok = if open { (0.0..1.0).contains(v) } else { (0.0..=1.0).contains(v) };
+            let ok = if open {
+                (0.0..1.0).contains(v)
+            } else {
+                (0.0..=1.0).contains(v)
+            };
             if ok {
                 Ok(*v)
             } else {
-                Err(invalid(key, format!("must be in [0, 1{}, got {v}", if open { ")" } else { "]" })))
+                Err(invalid(
+                    key,
+                    format!("must be in [0, 1{}, got {v}", if open { ")" } else { "]" }),
+                ))
             }
         };
         let gilbert_elliott = match &self.gilbert_elliott {
@@ -522,7 +535,10 @@ impl Layer {
                 Some((v, key)) => non_negative(key, *v)?,
                 None => 0.0,
             },
-            jitter_distribution: self.jitter_distribution.as_ref().map_or(Default::default(), |x| x.0),
+            jitter_distribution: self
+                .jitter_distribution
+                .as_ref()
+                .map_or(Default::default(), |x| x.0),
             jitter_correlation: prob(&self.jitter_correlation, true)?,
             reorder: self.reorder.as_ref().map_or(Reorder::KeepOrder, |x| x.0),
             duplicate_probability: prob(&self.duplicate_probability, false)?,
@@ -543,8 +559,16 @@ fn channel_and_delays(
     let top = Layer::of(&raw.channel, "channel")?;
     let mut dirs = Vec::new();
     for (name, over, delay) in [
-        ("master_to_slave", &raw.channel.master_to_slave, &raw.delay.master_to_slave),
-        ("slave_to_master", &raw.channel.slave_to_master, &raw.delay.slave_to_master),
+        (
+            "master_to_slave",
+            &raw.channel.master_to_slave,
+            &raw.delay.master_to_slave,
+        ),
+        (
+            "slave_to_master",
+            &raw.channel.slave_to_master,
+            &raw.delay.slave_to_master,
+        ),
     ] {
         let prefix = format!("channel.{name}");
         let layer = match over {
@@ -556,7 +580,10 @@ fn channel_and_delays(
                     ));
                 }
                 if o.master_to_slave.is_some() || o.slave_to_master.is_some() {
-                    return Err(invalid(&prefix, "a direction's table cannot hold another direction"));
+                    return Err(invalid(
+                        &prefix,
+                        "a direction's table cannot hold another direction",
+                    ));
                 }
                 Layer::of(o, &prefix)?.over(&top)
             }
@@ -565,12 +592,18 @@ fn channel_and_delays(
         let dkey = format!("delay.{name}");
         let profile = match (delay, &layer.delay_s) {
             (Some(_), Some((_, nkey))) => {
-                return Err(invalid(&dkey, format!("this direction's delay is also given by {nkey}: give it once")))
+                return Err(invalid(
+                    &dkey,
+                    format!("this direction's delay is also given by {nkey}: give it once"),
+                ))
             }
             (Some(d), None) => delay_profile(&dkey, d, dt_s)?,
             (None, Some((d, _))) => DelayProfile::Constant { delay_s: *d },
             (None, None) => {
-                return Err(invalid(&dkey, "missing: give [delay.<direction>] or a netem line with `delay`"))
+                return Err(invalid(
+                    &dkey,
+                    "missing: give [delay.<direction>] or a netem line with `delay`",
+                ))
             }
         };
         dirs.push((layer.validate()?, profile));
