@@ -122,13 +122,9 @@ fn lockstep_runs_equal_the_offline_sampled_model_bit_for_bit() {
     }
 }
 
-/// The slave is killed in the middle of a lockstep run: the emulator sees it go and lets the
-/// master run on (holding, its link lost) to the end, and `teleop run` fails naming the slave
-/// with an incomplete summary.
-#[test]
-fn a_killed_slave_does_not_hang_a_lockstep_run() {
-    let _rt = tests::realtime_guard();
-    let dir = scratch("lockstep-kill");
+/// Start a long lockstep run into `dir`, wait 2 s, send `signal` to its slave; returns the
+/// `teleop run` child and the pattern that matches the slave's process.
+fn long_run_then_signal_the_slave(dir: &Path, signal: &str) -> (std::process::Child, String) {
     let child = Command::new(teleop_bin())
         .current_dir(workspace())
         .args([
@@ -146,11 +142,22 @@ fn a_killed_slave_does_not_hang_a_lockstep_run() {
         .unwrap();
     std::thread::sleep(Duration::from_secs(2));
     let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
-    let killed = Command::new("pkill")
-        .args(["-KILL", "-f", "--", &pattern])
+    let sent = Command::new("pkill")
+        .args([signal, "-f", "--", &pattern])
         .status()
         .unwrap();
-    assert!(killed.success(), "no slave process matched {pattern}");
+    assert!(sent.success(), "no slave process matched {pattern}");
+    (child, pattern)
+}
+
+/// The slave is killed in the middle of a lockstep run: the emulator sees it go and lets the
+/// master run on (holding, its link lost) to the end, and `teleop run` fails naming the slave
+/// with an incomplete summary.
+#[test]
+fn a_killed_slave_does_not_hang_a_lockstep_run() {
+    let _rt = tests::realtime_guard();
+    let dir = scratch("lockstep-kill");
+    let (child, _) = long_run_then_signal_the_slave(&dir, "-KILL");
     let started = Instant::now();
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -178,28 +185,7 @@ fn a_killed_slave_does_not_hang_a_lockstep_run() {
 fn a_stopped_slave_does_not_hang_a_lockstep_run() {
     let _rt = tests::realtime_guard();
     let dir = scratch("lockstep-stop");
-    let child = Command::new(teleop_bin())
-        .current_dir(workspace())
-        .args([
-            "run",
-            "--clock",
-            "lockstep",
-            "--no-plots",
-            "--set",
-            "run.duration_s=1000.0",
-        ])
-        .args(["--out", dir.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_secs(2));
-    let pattern = format!("slave --scenario {}", dir.join("scenario.toml").display());
-    let stopped = Command::new("pkill")
-        .args(["-STOP", "-f", "--", &pattern])
-        .status()
-        .unwrap();
-    assert!(stopped.success(), "no slave process matched {pattern}");
+    let (child, pattern) = long_run_then_signal_the_slave(&dir, "-STOP");
     let started = Instant::now();
     let out = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
