@@ -99,8 +99,13 @@ fn paper_with(sets: &[&str]) -> Scenario {
     Scenario::from_toml_str(common::scenario::PAPER_TOML, &sets).unwrap()
 }
 
-/// Lyapunov function V = V1 + V2 of (12)-(13) without operator and environment terms.
-fn lyapunov(sc: &Scenario, row_state: (&common::side::SideState, &common::side::SideState)) -> f64 {
+/// Lyapunov function of (12)-(13) without operator and environment terms, as its two parts:
+/// `(V1, V2)`, the mechanical energy (kinetic energies and the coupling spring) and the
+/// estimate-error term.
+fn lyapunov(
+    sc: &Scenario,
+    row_state: (&common::side::SideState, &common::side::SideState),
+) -> (f64, f64) {
     let (sm, ss) = row_state;
     let km = sc.master.controller.k;
     let ks = sc.slave.controller.k;
@@ -124,7 +129,7 @@ fn lyapunov(sc: &Scenario, row_state: (&common::side::SideState, &common::side::
     let ts = ss.a_hat() - as_.gravity_params();
     let v2 =
         0.5 * tm.component_div(&gm).dot(&tm) + km / (2.0 * ks) * ts.component_div(&gs).dot(&ts);
-    v1 + v2
+    (v1, v2)
 }
 
 /// With no delay and no operator force, V never increases under the paper's law (19).
@@ -146,9 +151,23 @@ fn lyapunov_function_never_increases_without_delay_and_input() {
         sc.master.controller.kinematics,
         sc.slave.controller.kinematics,
     );
-    let mut v_prev = lyapunov(&sc, (&sm, &ss));
-    let v0 = v_prev;
-    let mut rises = 0.0f64;
+    let (v1_0, v2_0) = lyapunov(&sc, (&sm, &ss));
+    let mut v_prev = v1_0 + v2_0;
+    // The largest one-step change of V (negative while V falls at every step).
+    let mut rises = f64::NEG_INFINITY;
+    let mut v1_end = v1_0;
+    // (19) with no delay and no input: V' = -Bm |xm'|^2 - (Km/Ks) Bs |xs'|^2. Its integral D(t)
+    // (trapezoid rule on the step endpoints) closes the energy balance V(t) + D(t) = V(0).
+    let (bm, bs) = (sc.master.controller.b, sc.slave.controller.b);
+    let k_ratio = sc.master.controller.k / sc.slave.controller.k;
+    let dissipation = |sm: &common::side::SideState, ss: &common::side::SideState| {
+        let xdm = km.jacobian(sm.q_rad()) * sm.qd_rad_s();
+        let xds = ks.jacobian(ss.q_rad()) * ss.qd_rad_s();
+        bm * xdm.norm_squared() + k_ratio * bs * xds.norm_squared()
+    };
+    let mut d_prev = dissipation(&sm, &ss);
+    let mut dissipated = 0.0f64;
+    let mut balance_error = 0.0f64;
     // Zero delay: each side sees the other's current position at every stage. Integrate the
     // coupled system with the simulator's continuous model, checked step by step here with a
     // hand-rolled coupled RK4 so that V can be evaluated at every step.
@@ -176,14 +195,41 @@ fn lyapunov_function_never_increases_without_delay_and_input() {
         );
         sm = master.finish_step(y.fixed_rows::<6>(0).into_owned());
         ss = slave.finish_step(y.fixed_rows::<6>(6).into_owned());
-        let v = lyapunov(&sc, (&sm, &ss));
-        rises = rises.max(v - v_prev);
-        v_prev = v;
+        let (v1, v2) = lyapunov(&sc, (&sm, &ss));
+        let d = dissipation(&sm, &ss);
+        dissipated += 0.5 * (d + d_prev) * sc.dt_s;
+        d_prev = d;
+        balance_error = balance_error.max((v1 + v2 + dissipated - v1_0 - v2_0).abs());
+        rises = rises.max(v1 + v2 - v_prev);
+        v_prev = v1 + v2;
+        v1_end = v1;
     }
-    // RK4's local error is O(dt^5): allow rises at round-off scale only.
-    assert!(rises < 1e-9 * v0, "V rose by {rises} (V0 = {v0})");
-    // V is dominated by the estimate error term V2; the damping must still dissipate energy.
-    assert!(v_prev < v0 - 1.0, "V should dissipate: {v0} -> {v_prev}");
+    eprintln!(
+        "V1(0) = {v1_0:.6e} J, V2(0) = {v2_0:.6e}, largest one-step change of V {rises:.3e} J, \
+         V1(end) = {v1_end:.6e} J, dissipated {dissipated:.6e} J, energy balance error {balance_error:.3e} J"
+    );
+    // V2 (the estimate error, 7.7e4 here) is almost all of V, and it trades with V1 (3.7 J)
+    // at every step, so every bound is against the mechanical energy V1(0), not against V.
+    // Measured: V falls at every step (largest change -7.2e-7 J); 1e-9 V1(0) (3.7e-9 J) only
+    // admits round-off. Dropping the damping term makes V rise by 4.4e-8 J in one step.
+    assert!(
+        rises < 1e-9 * v1_0,
+        "V rose by {rises} J in one step (V1(0) = {v1_0} J)"
+    );
+    // The balance V(t) + D(t) = V(0) checks the size of the dissipation, not only its sign
+    // (274 J flow from V2 through V1 into the dampers in 5 s). Measured error 1.1e-4 J (the
+    // trapezoid rule's O(dt^2)); bound 3e-4 V1(0) = 1.1e-3 J, ten times that. Measured on
+    // broken builds: the adaptation gain 1 % off 2.7 J, the coupling gain 1 % off 0.036 J,
+    // the damping 1 % off 2.8 J.
+    assert!(
+        balance_error < 3e-4 * v1_0,
+        "V(t) + dissipated(t) drifted from V(0) by {balance_error} J (V1(0) = {v1_0} J)"
+    );
+    // The mechanical energy itself must fall: measured V1(end) / V1(0) = 0.26 after 5 s.
+    assert!(
+        v1_end < 0.5 * v1_0,
+        "V1 should dissipate: {v1_0} J -> {v1_end} J"
+    );
 
     // The simulator's continuous model, with zero delay, must agree with the hand-rolled loop.
     let out = simulate(&sc, DelayModel::Continuous).unwrap();

@@ -12,7 +12,7 @@
 //! Figures are medians over repeated runs with their spread (min..max); nothing here is
 //! asserted by the test suite.
 
-use crate::run_cmd;
+use crate::run;
 use crate::sweep;
 use anyhow::{Context, Result};
 use common::scenario::{Scenario, PAPER_TOML};
@@ -279,11 +279,11 @@ fn bench_loop(seconds: f64) -> Result<String> {
             let loaded = LoadedScenario::new(sc, "bench".into());
             let dir = std::env::temp_dir()
                 .join(format!("teleop-bench-loop-{}-{rate}", std::process::id()));
-            let launch = run_cmd::Launch {
+            let launch = run::Launch {
                 sleep: strategy,
-                ..run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session())
+                ..run::Launch::new(&loaded.scenario, run::fresh_session())
             };
-            let s = run_cmd::run_to_dir(&loaded, &dir, &launch)?;
+            let s = run::run_to_dir(&loaded, &dir, &launch)?;
             let m = &s.timing.master;
             let sl = &s.timing.slave;
             // Real-time runs always have their timing figures.
@@ -349,12 +349,12 @@ fn bench_lockstep(runs: usize) -> Result<String> {
         for _ in 0..runs {
             let dir =
                 std::env::temp_dir().join(format!("teleop-bench-lockstep-{}", std::process::id()));
-            let launch = run_cmd::Launch {
+            let launch = run::Launch {
                 clock: ClockMode::Lockstep,
-                ..run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session())
+                ..run::Launch::new(&loaded.scenario, run::fresh_session())
             };
             let started = Instant::now();
-            let s = run_cmd::run_to_dir(&loaded, &dir, &launch)?;
+            let s = run::run_to_dir(&loaded, &dir, &launch)?;
             total_s.push(started.elapsed().as_secs_f64());
             loop_s.push(s.timing.master.loop_wall_s.max(s.timing.slave.loop_wall_s));
             let same = s.offline_comparison.identical && s.offline_comparison.channel_identical;
@@ -421,7 +421,7 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     let dir = std::env::temp_dir().join(format!("teleop-bench-channel-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     std::fs::write(dir.join("scenario.toml"), &loaded.resolved_toml)?;
-    let session = run_cmd::fresh_session();
+    let session = run::fresh_session();
     let port = net::session::free_loopback_port(false)?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut emu = Command::new(std::env::current_exe()?)

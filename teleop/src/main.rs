@@ -10,7 +10,7 @@ mod output;
 mod paper;
 mod progress;
 mod report;
-mod run_cmd;
+mod run;
 mod sim_cmd;
 mod sweep;
 mod trajectory;
@@ -32,7 +32,7 @@ enum Command {
     Sim(sim_cmd::SimArgs),
     /// Run a scenario in real time as three processes (master, slave, channel emulator) over
     /// Zenoh on loopback, then write the merged logs, timing and channel figures.
-    Run(run_cmd::RunArgs),
+    Run(run::RunArgs),
     /// Run a grid of master gains (Km, Bm) offline on all cores and map the empirical
     /// stability region against condition (11).
     Sweep(sweep::SweepArgs),
@@ -40,7 +40,7 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Merge the logs of a distributed run started by hand (three terminals, compose) into
     /// trajectory.csv, summary.json and figures.
-    Collect(run_cmd::CollectArgs),
+    Collect(run::CollectArgs),
     /// The channel model's tools: record a run's applied delays as trace files, run the
     /// space-link presets.
     Channel(channel_cmd::ChannelArgs),
@@ -48,7 +48,7 @@ enum Command {
     Certs(certs::CertsArgs),
     /// Succeed if an address accepts TCP connections (compose healthchecks).
     #[command(hide = true)]
-    Healthcheck(run_cmd::HealthcheckArgs),
+    Healthcheck(run::HealthcheckArgs),
     /// Render the figures of a run folder (PNG and SVG in DIR/plots/).
     Report(report::ReportArgs),
     /// Reproduce Section 4 of the paper: eight cases, their figures and REPORT.md.
@@ -71,10 +71,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim_cmd::run(args),
-        Command::Run(args) => run_cmd::run(args),
+        Command::Run(args) => run::run(args),
         Command::Report(args) => report::run(args),
-        Command::Collect(args) => run_cmd::collect(args),
-        Command::Healthcheck(args) => run_cmd::healthcheck(args),
+        Command::Collect(args) => run::collect(args),
+        Command::Healthcheck(args) => run::healthcheck(args),
         Command::Certs(args) => certs::run(args),
         Command::Channel(args) => channel_cmd::run(args),
         Command::Paper(args) => paper::run(args),

@@ -4,7 +4,7 @@
 //! and what the numbers say against what the paper claims.
 
 use crate::output::SimSummary;
-use crate::{report, run_cmd, sim_cmd};
+use crate::{report, run, sim_cmd};
 use anyhow::{Context, Result};
 use common::metrics::{RunMetrics, StabilityCondition};
 use common::scenario::{Scenario, PAPER_TOML};
@@ -184,8 +184,8 @@ pub fn run(args: PaperArgs) -> Result<()> {
         for (row, (_, loaded)) in rows.iter_mut().zip(&cases) {
             let dir = args.out.join(format!("{}-distributed", row.case.id));
             println!("distributed: {} ...", row.case.id);
-            let launch = run_cmd::Launch::new(&loaded.scenario, run_cmd::fresh_session());
-            let s = run_cmd::run_to_dir(loaded, &dir, &launch)?;
+            let launch = run::Launch::new(&loaded.scenario, run::fresh_session());
+            let s = run::run_to_dir(loaded, &dir, &launch)?;
             report::render(&dir)?;
             row.distributed = Some((
                 s.offline_comparison.max_deviation_m,

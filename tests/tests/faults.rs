@@ -301,6 +301,9 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
         "--no-plots",
         "--set",
         "run.duration_s=16.0",
+        // Every tick logged: the arms' logs then name every remote sample used (below).
+        "--set",
+        "run.log_every=1",
         "--delay-model",
         "sampled",
         "--out",
@@ -358,31 +361,81 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["completed"], true);
     assert_each_arm_saw_an_outage(&s, 1.5..4.0);
-    // Back on track, within stated distances of the uninterrupted offline run: a 2.5-3.5 s
-    // outage while the operator moves the master leaves the pair elsewhere (about 65 mm in the
-    // runs so far, the paper's slave drifting slowly), but tracking each other again (the final
-    // |x_m - x_s| within 50 mm of the offline run's; about 28 mm more so far).
+    // Its twin: the offline run that loses what the dead emulator lost. Each arm's log names
+    // the remote sample it used at every tick; the one gap of more than a second in that
+    // sequence is the outage (samples the dead emulator held or never received), the others
+    // are the single samples a shortening delay skips. Offline, an outage of each direction
+    // over exactly those send times loses the same samples; the rest of the run is then the
+    // same channel, so the run must equal its twin as any real-time run does.
+    let gap = |file: &str| {
+        let (head, rows) = csv_numbers(&dir.join(file));
+        let col = head.iter().position(|h| h == "remote_seq").unwrap();
+        let used: Vec<f64> = rows.iter().map(|r| r[col]).filter(|&q| q >= 0.0).collect();
+        let (a, b) = used
+            .windows(2)
+            .map(|w| (w[0], w[1]))
+            .max_by(|x, y| (x.1 - x.0).total_cmp(&(y.1 - y.0)))
+            .unwrap();
+        assert!(
+            b - a > 1000.0,
+            "{file}: no outage in the samples used ({a} -> {b})"
+        );
+        (a, b)
+    };
+    let dt = num(&s, "dt_s");
+    let outage = |(a, b): (f64, f64), direction: &str| {
+        format!(
+            "{{start_s={}, duration_s={}, direction=\"{direction}\"}}",
+            (a + 0.5) * dt,
+            (b - a - 1.0) * dt
+        )
+    };
+    let (m_gap, s_gap) = (gap("slave.csv"), gap("master.csv"));
+    let twin_dir = dir.join("twin");
+    let twin = teleop(&[
+        "sim",
+        "--no-plots",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--delay-model",
+        "sampled",
+        "--set",
+        &format!(
+            "channel.outage=[{}, {}]",
+            outage(m_gap, "master_to_slave"),
+            outage(s_gap, "slave_to_master")
+        ),
+        "--out",
+        twin_dir.to_str().unwrap(),
+    ]);
+    assert_success(&twin);
     let (_, run) = csv_numbers(&dir.join("trajectory.csv"));
-    let (_, off) = csv_numbers(&dir.join("offline").join("trajectory.csv"));
-    let (a, b) = (run.last().unwrap(), off.last().unwrap());
-    let dist = ((a[1] - b[1]).hypot(a[2] - b[2])).max((a[3] - b[3]).hypot(a[4] - b[4]));
-    let e_run = (a[1] - a[3]).hypot(a[2] - a[4]);
-    let e_off = (b[1] - b[3]).hypot(b[2] - b[4]);
+    let (_, off) = csv_numbers(&twin_dir.join("trajectory.csv"));
+    assert_eq!(run.len(), off.len());
+    let dev = run
+        .iter()
+        .zip(&off)
+        .map(|(a, b)| ((a[1] - b[1]).hypot(a[2] - b[2])).max((a[3] - b[3]).hypot(a[4] - b[4])))
+        .fold(0.0f64, f64::max);
     println!(
-        "final positions {:.1} mm from the uninterrupted offline run; final |e| {:.1} mm vs {:.1} mm offline",
-        dist * 1e3,
-        e_run * 1e3,
-        e_off * 1e3
+        "outage: master samples {m_gap:?} and slave samples {s_gap:?} unused; max deviation from the twin {:e} m",
+        dev
     );
-    assert!(
-        dist < 0.1,
-        "final positions {:.1} mm from the offline run",
-        dist * 1e3
-    );
-    assert!(
-        e_run < e_off + 0.05,
-        "final |e| {:.1} mm vs {:.1} mm offline",
-        e_run * 1e3,
-        e_off * 1e3
-    );
+    // As any real-time run against its offline twin: equal when no sample was late, else
+    // within REAL_TIME_TOLERANCE_M. Measured: 0 late, equal (the twin built from the logs of
+    // every 10th tick missed up to 9 samples at the edges and was 2.3 mm off: a one-sample
+    // error at an edge is caught).
+    let late = num(&s, "channel.master_to_slave.late") + num(&s, "channel.slave_to_master.late");
+    if late == 0.0 {
+        assert_eq!(
+            dev, 0.0,
+            "no sample was late, yet the run left its twin by {dev} m"
+        );
+    } else {
+        assert!(
+            dev <= tests::REAL_TIME_TOLERANCE_M,
+            "max deviation from the twin with the same outage {:.4} mm ({late} late samples)",
+            dev * 1e3
+        );
+    }
 }

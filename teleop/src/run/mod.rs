@@ -1,0 +1,276 @@
+//! `teleop run`: the distributed real-time run. Starts the master, the slave and the channel
+//! emulator as three child processes (this same executable, hidden subcommands) on loopback
+//! with a fresh session name and a free port, supervises them, then merges their logs into a
+//! run folder with the same contract as `teleop sim`, plus timing, channel figures and a
+//! comparison against the offline sampled-delay run of the same scenario.
+//!
+//! - `supervise`: spawning the three programs and watching them until all exit;
+//! - `summary`: what `summary.json` says of a distributed run, and merging the arms' logs;
+//! - `collect`: `teleop collect`, the same summary for a run started by hand or by compose;
+//! - `healthcheck`: `teleop healthcheck`, compose's readiness probe.
+
+mod collect;
+mod healthcheck;
+mod summary;
+mod supervise;
+
+pub use collect::{collect, CollectArgs};
+pub use healthcheck::{healthcheck, HealthcheckArgs};
+pub use summary::{summarize, RunSummary};
+pub use supervise::{run_children, Launch};
+
+use crate::output::{self, Provenance};
+use crate::trajectory;
+use anyhow::Result;
+use net::clock::SleepStrategy;
+use net::files::read_json;
+use net::node::StopFlag;
+use net::scenario_args::{LoadedScenario, ScenarioArgs};
+use net::wire::ClockMode;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `teleop run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output folder. Default: `runs/<scenario name>`.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Session name (default: a fresh one per run).
+    #[arg(long)]
+    pub session: Option<String>,
+    /// How long the programs wait for each other at start, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub start_timeout_s: f64,
+    /// Do not render the figures (see `teleop report`).
+    #[arg(long)]
+    pub no_plots: bool,
+    /// How the three programs wait for their deadlines.
+    #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
+    pub sleep: SleepStrategy,
+    /// Loopback port of the channel emulator (default: a free one).
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// Secure mode: TLS 1.3 over QUIC with mutual authentication and access control, with the
+    /// certificates `teleop certs DIR` made (each program presents its own).
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
+    /// `real`: the run takes its duration in wall-clock time. `lockstep`: the three programs
+    /// run in virtual time, as fast as they can, and reproduce `teleop sim --delay-model
+    /// sampled` bit for bit.
+    #[arg(long, value_enum, default_value_t = ClockMode::Real)]
+    pub clock: ClockMode,
+    /// Real time: how long before its due instant the emulator relays a sample, s (see the
+    /// channel emulator's `--relay-lead-s`).
+    #[arg(long, default_value_t = net::node::DEFAULT_RELAY_LEAD_S)]
+    pub relay_lead_s: f64,
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let loaded = args.scenario.load()?;
+    let sc = &loaded.scenario;
+    let session = args.session.clone().unwrap_or_else(fresh_session);
+    let dir = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    println!(
+        "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
+        sc.name, sc.duration_s
+    );
+    if let Some(tls) = &args.tls {
+        // Refuse a folder without every program's files before anything is written.
+        for who in net::secure::Identity::ALL {
+            who.files(tls).check()?;
+        }
+    }
+    let launch = Launch {
+        start_timeout_s: args.start_timeout_s,
+        sleep: args.sleep,
+        port: args.port,
+        tls: args.tls.clone(),
+        clock: args.clock,
+        relay_lead_s: args.relay_lead_s,
+        ..Launch::new(sc, session)
+    };
+    let summary = run_to_dir(&loaded, &dir, &launch)?;
+    print_run_summary(&summary);
+    if !args.no_plots {
+        crate::report::render(&dir)?;
+    }
+    println!("  wrote {}", dir.display());
+    Ok(())
+}
+
+pub(crate) fn print_run_summary(s: &RunSummary) {
+    println!(
+        "{} (slave gravity {}, distributed over Zenoh, {} clock{}){}",
+        s.head.scenario,
+        s.head.slave_gravity,
+        s.clock.name(),
+        if s.secure {
+            ", secure: mutual TLS over QUIC"
+        } else {
+            ""
+        },
+        s.wall_time_s
+            .map_or(String::new(), |w| format!(": {w:.1} s wall time"))
+    );
+    output::print_metrics(&s.metrics);
+    output::print_faults(&s.faults);
+    let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} us"));
+    for (name, t) in [("master", &s.timing.master), ("slave", &s.timing.slave)] {
+        let lateness = match t.late_ticks {
+            Some(late) => format!(
+                "{late} late (> 100 us); lateness p50 {}  p99 {}  max {}",
+                us(t.lateness_p50_us),
+                us(t.lateness_p99_us),
+                us(t.lateness_max_us)
+            ),
+            None => format!(
+                "virtual time: {:.2} s of wall time, {:.0} x real time",
+                t.loop_wall_s,
+                t.ticks as f64 * s.dt_s / t.loop_wall_s.max(1e-9)
+            ),
+        };
+        println!(
+            "  {name:<6} loop: {} ticks, {lateness}{}",
+            t.ticks,
+            if t.send_overflow > 0 {
+                format!(
+                    "; {} states dropped at a full sender queue",
+                    t.send_overflow
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    for (name, d) in [
+        ("Tm master->slave", &s.channel.master_to_slave),
+        ("Ts slave->master", &s.channel.slave_to_master),
+    ] {
+        let timing = match d.error_p50_us {
+            Some(_) => format!(
+                "; emulator error p50 {} p99 {}; arrived before due p50 {}, 1st percentile {}",
+                us(d.error_p50_us),
+                us(d.error_p99_us),
+                us(d.arrival_lead_p50_us),
+                us(d.arrival_lead_p01_us)
+            ),
+            None => String::new(),
+        };
+        let extra = match (d.duplicated, d.corrupted_copies_relayed, d.lost_queue) {
+            (0, 0, 0) => String::new(),
+            (dup, bad, q) => format!(
+                "; {dup} duplicated, {bad} corrupted copies relayed ({} rejected by checksum), {q} dropped at the queue limit",
+                d.checksum_rejected
+            ),
+        };
+        println!(
+            "  {name}: {} samples, {} delivered, {} lost ({} at random, {} to outages), {} in flight at the end{extra}; {} late{}{timing}",
+            d.samples,
+            d.delivered,
+            d.lost_random + d.lost_outage + d.lost_queue + d.lost_trace,
+            d.lost_random,
+            d.lost_outage,
+            d.in_flight,
+            d.late,
+            if d.late > 0 {
+                format!(" (by up to {:.1} us)", d.late_max_us)
+            } else {
+                String::new()
+            }
+        );
+    }
+    let c = &s.offline_comparison;
+    if c.identical && c.channel_identical {
+        println!("  against the offline sampled-delay run: identical (every row bit for bit, every sample's fate)");
+    } else {
+        println!(
+            "  against the offline sampled-delay run: max deviation {:.3} mm, RMS error ratio {:.4}; {} rows and {} sample fates differ",
+            c.max_deviation_m * 1e3,
+            c.rms_error_ratio,
+            c.rows_differing,
+            c.channel_differing
+        );
+    }
+}
+
+/// Run `loaded` through the three processes and write the run folder `dir` (no figures).
+/// If the run fails or is interrupted, `summary.json` still appears, saying
+/// `"completed": false` and why.
+pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Result<RunSummary> {
+    net::session::Keys::new(&launch.session)?;
+    output::prepare_dir(dir, loaded)?;
+    let stop = StopFlag::install()?;
+    let started = Instant::now();
+    if let Err(e) = run_children(dir, launch, &stop) {
+        let reason = format!("{e:#}");
+        write_incomplete_summary(dir, loaded, &launch.session, &reason)?;
+        return Err(e);
+    }
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let (summary, rows) = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
+    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    net::files::write_json(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// The summary of a run that did not finish: why, and which programs left a report.
+#[derive(Debug, Clone, Serialize)]
+pub struct IncompleteSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `run`.
+    pub kind: &'static str,
+    /// Always false.
+    pub completed: bool,
+    /// What went wrong.
+    pub reason: String,
+    /// Session name.
+    pub session: String,
+    /// The programs' own reports, as far as they wrote them (each says how far it got).
+    pub reports: std::collections::BTreeMap<String, serde_json::Value>,
+    /// Where it came from.
+    pub provenance: Provenance,
+}
+
+fn write_incomplete_summary(
+    dir: &Path,
+    loaded: &LoadedScenario,
+    session: &str,
+    reason: &str,
+) -> Result<()> {
+    let mut reports = std::collections::BTreeMap::new();
+    for name in ["master", "slave", "channel"] {
+        let v = read_json::<serde_json::Value>(&dir.join(format!("{name}.json"))).unwrap_or_else(
+            |_| serde_json::Value::String("no report: the process did not write one".into()),
+        );
+        reports.insert(name.to_string(), v);
+    }
+    let s = IncompleteSummary {
+        scenario: loaded.scenario.name.clone(),
+        kind: "run",
+        completed: false,
+        reason: reason.to_string(),
+        session: session.to_string(),
+        reports,
+        provenance: Provenance::of(loaded),
+    };
+    net::files::write_json(&dir.join("summary.json"), &s)
+}
+
+/// A fresh session name: process id and milliseconds.
+pub fn fresh_session() -> String {
+    format!(
+        "run-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_millis())
+            .unwrap_or(0)
+    )
+}

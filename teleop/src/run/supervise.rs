@@ -1,0 +1,212 @@
+//! Spawning the three programs of a distributed run and supervising them until all exit: a
+//! failure of one stops the others, and a program that lingers past the others is stopped.
+
+use anyhow::{bail, Context, Result};
+use common::scenario::Scenario;
+use net::clock::SleepStrategy;
+use net::node::StopFlag;
+use net::wire::ClockMode;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The three roles, in start order.
+const ROLES: [&str; 3] = ["channel-emulator", "master", "slave"];
+
+struct Running {
+    role: &'static str,
+    child: Child,
+    log: PathBuf,
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+fn terminate(children: &mut [Running]) {
+    for r in children.iter_mut() {
+        if let Ok(None) = r.child.try_wait() {
+            // SAFETY: kill(2) on the pid of our own child.
+            unsafe {
+                libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM);
+            }
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(2);
+    for r in children.iter_mut() {
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = r.child.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if let Ok(None) = r.child.try_wait() {
+            let _ = r.child.kill();
+            let _ = r.child.wait();
+        }
+    }
+}
+
+/// How to launch the three programs.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// Session name.
+    pub session: String,
+    /// Scenario duration, s (for the progress view).
+    pub duration_s: f64,
+    /// How long the programs wait for each other, s.
+    pub start_timeout_s: f64,
+    /// Sleep strategy of all three.
+    pub sleep: SleepStrategy,
+    /// Port of the emulator's listener on loopback (`None`: a free one).
+    pub port: Option<u16>,
+    /// Certificate folder of the secure mode (`None`: plain TCP).
+    pub tls: Option<PathBuf>,
+    /// Real time or lockstep.
+    pub clock: ClockMode,
+    /// How long before its due instant the emulator relays a sample (real time), s.
+    pub relay_lead_s: f64,
+    /// How long the survivors get to notice a dead program before they are stopped too, s:
+    /// the samples it sent last are still in flight for up to the delay bound.
+    pub grace_s: f64,
+}
+
+impl Launch {
+    /// The launch of `sc` under `session` with the default start timeout, strategy and port.
+    pub fn new(sc: &Scenario, session: String) -> Launch {
+        Launch {
+            session,
+            duration_s: sc.duration_s,
+            start_timeout_s: 30.0,
+            sleep: SleepStrategy::default(),
+            port: None,
+            tls: None,
+            clock: ClockMode::Real,
+            relay_lead_s: net::node::DEFAULT_RELAY_LEAD_S,
+            grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
+        }
+    }
+}
+
+/// Spawn and supervise the three programs until all exit. Any failure stops the others.
+pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> {
+    let (session, duration_s, start_timeout_s, sleep) = (
+        launch.session.as_str(),
+        launch.duration_s,
+        launch.start_timeout_s,
+        launch.sleep,
+    );
+    let exe = std::env::current_exe().context("locating the teleop executable")?;
+    let port = match launch.port {
+        Some(p) => p,
+        None => net::session::free_loopback_port(launch.tls.is_some())?,
+    };
+    let endpoint = match &launch.tls {
+        Some(_) => format!("quic/127.0.0.1:{port}"),
+        None => format!("tcp/127.0.0.1:{port}"),
+    };
+    let scenario = dir.join("scenario.toml");
+    let mut children: Vec<Running> = Vec::new();
+    for role in ROLES {
+        let log = dir.join(format!("{role}.log"));
+        let file =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let mut cmd = Command::new(&exe);
+        cmd.arg(role)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--session")
+            .arg(session)
+            .arg("--out")
+            .arg(dir)
+            .arg("--start-timeout-s")
+            .arg(start_timeout_s.to_string())
+            .arg("--sleep")
+            .arg(
+                clap::ValueEnum::to_possible_value(&sleep)
+                    .expect("named")
+                    .get_name(),
+            )
+            .arg("--clock")
+            .arg(launch.clock.name())
+            .arg("--relay-lead-s")
+            .arg(launch.relay_lead_s.to_string())
+            .arg(if role == "channel-emulator" {
+                "--listen"
+            } else {
+                "--connect"
+            })
+            .arg(&endpoint)
+            .args(
+                launch
+                    .tls
+                    .iter()
+                    .flat_map(|d| [std::ffi::OsStr::new("--tls"), d.as_os_str()]),
+            )
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file);
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting the {role} process"))?;
+        children.push(Running { role, child, log });
+    }
+    let progress =
+        crate::progress::Progress::start(&endpoint, launch.tls.as_deref(), session, duration_s);
+    let mut done = [false; 3];
+    // Once one program has finished, the others must follow within the grace period plus a
+    // margin (a stopped process would otherwise hold the run forever).
+    let mut first_done: Option<Instant> = None;
+    let linger = Duration::from_secs_f64(launch.grace_s + 5.0);
+    loop {
+        if let Some(p) = &progress {
+            p.tick(duration_s);
+        }
+        if stop.raised() {
+            terminate(&mut children);
+            bail!("interrupted: stopped the master, the slave and the channel emulator");
+        }
+        for (i, r) in children.iter_mut().enumerate() {
+            if done[i] {
+                continue;
+            }
+            if let Some(status) = r.child.try_wait()? {
+                done[i] = true;
+                if !status.success() {
+                    let role = r.role;
+                    let log = r.log.clone();
+                    std::thread::sleep(Duration::from_secs_f64(launch.grace_s));
+                    terminate(&mut children);
+                    bail!(
+                        "the {role} process failed ({status}); last lines of {}:\n{}",
+                        log.display(),
+                        tail(&log, 8)
+                    );
+                }
+            }
+        }
+        if done.iter().all(|d| *d) {
+            return Ok(());
+        }
+        if done.iter().any(|d| *d) {
+            let since = *first_done.get_or_insert_with(Instant::now);
+            if since.elapsed() > linger {
+                let stuck: Vec<&str> = children
+                    .iter()
+                    .zip(done)
+                    .filter(|(_, d)| !d)
+                    .map(|(r, _)| r.role)
+                    .collect();
+                terminate(&mut children);
+                bail!(
+                    "the {} process did not finish within {:.1} s of the others (stopped or hung); stopped it",
+                    stuck.join(" and "),
+                    linger.as_secs_f64()
+                );
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
