@@ -29,7 +29,8 @@ pub enum GravityEstimator {
     /// The paper's law (10) with the transpose where the proof (18)-(19) needs it:
     /// `a_hat' = -Gamma Y^T x'`, computed as `-Gamma R^T q'` (identity `Y^T x' = R^T q'`).
     Adaptive {
-        /// Diagonal of `Gamma`, N m s / m^... (per component of `a`).
+        /// Diagonal of `Gamma`, N m (per component of `a`): `R` is dimensionless and `q'` in
+        /// rad/s, so `Gamma R^T q'` is in N m/s, the unit of `a_hat'`.
         gamma: Vec2,
     },
     /// Our addition, in the spirit of Nuño, Ortega and Basañez (2010), not the paper's law:
@@ -40,9 +41,10 @@ pub enum GravityEstimator {
     /// stays finite at singular poses. At rest both forms drive `a_hat` toward `a`:
     /// there `R (a_hat - a) = k J^T e`, so `a_hat' = -(lambda/k) Gamma R^T R (a_hat - a)`.
     AdaptiveFiltered {
-        /// Diagonal of `Gamma`.
+        /// Diagonal of `Gamma`, N m (as for `Adaptive`).
         gamma: Vec2,
-        /// Weight of the position error, 1/s (with `J^T e` in m^2: see above).
+        /// Weight of the position error, 1/(m^2 s): `J^T e` is in m^2 (per radian) and is added
+        /// to `R^T q'`, in 1/s.
         lambda: f64,
         /// Lower corner of the projection box, N m.
         a_min: Vec2,

@@ -249,6 +249,35 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_run_that_starts_moving_late_grows() {
+        let sc = crate::scenario::Scenario::paper();
+        let base = crate::sim::simulate(&sc, crate::sim::DelayModel::Sampled)
+            .unwrap()
+            .rows[0];
+        let rows_with = |speed: &dyn Fn(f64) -> f64| -> Vec<TrajectoryRow> {
+            (0..=200)
+                .map(|i| {
+                    let t_s = i as f64 * 0.1;
+                    TrajectoryRow {
+                        t_s,
+                        v_m: Vec2::new(speed(t_s), 0.0),
+                        v_s: Vec2::zeros(),
+                        ..base
+                    }
+                })
+                .collect()
+        };
+        // At rest until 15 s, then moving: infinite growth, not "stable".
+        let (peak, growth) = speed_growth(&rows_with(&|t| if t > 15.0 { 0.2 } else { 0.0 }), 20.0);
+        assert_eq!((peak, growth), (0.2, f64::INFINITY));
+        // At rest throughout: no growth.
+        assert_eq!(speed_growth(&rows_with(&|_| 0.0), 20.0), (0.0, 0.0));
+        // Decaying: below 1.
+        let (_, g) = speed_growth(&rows_with(&|t| (-t).exp()), 20.0);
+        assert!(g > 0.0 && g < 1.0, "{g}");
+    }
+
+    #[test]
     fn paper_condition_numbers() {
         let c = StabilityCondition::evaluate(20.0, 40.0, 40.0, 60.0, 0.5, 1.3);
         assert_eq!(c.lhs, 4800.0);
@@ -285,5 +314,12 @@ pub fn speed_growth(rows: &[TrajectoryRow], duration_s: f64) -> (f64, f64) {
         duration_s - 2.0 * LAST_WINDOW_S,
         duration_s - LAST_WINDOW_S,
     );
-    (last, if before > 0.0 { last / before } else { 0.0 })
+    // An arm at rest in the earlier window that moves in the last one grows without bound;
+    // at rest in both, nothing grows.
+    let growth = match (before > 0.0, last > 0.0) {
+        (true, _) => last / before,
+        (false, true) => f64::INFINITY,
+        (false, false) => 0.0,
+    };
+    (last, growth)
 }

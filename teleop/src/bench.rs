@@ -592,7 +592,10 @@ fn bench_channel(counts: &[usize], seconds: f64) -> Result<String> {
 /// re-taken with the commands given; the text is ours.
 const ANALYSIS: &str = r#"## Where the time goes, and what is not met
 
-**Offline run (goal 5 ms: not met, about 7.5 ms).** `perf record -g target/release/examples/profile_sim sampled`
+This section is prose, written from the profiles when they were taken (the commands are given to
+take them again); every figure measured by this run is in the tables above.
+
+**Offline run (goal 5 ms: not met when profiled; this run's time is in section 1).** `perf record -g target/release/examples/profile_sim sampled`
 (`cargo build --release -p common --example profile_sim`): the time is spread over the model
 itself, `ArmSide::derivative_at` (controller, 2x2 dynamics solve, adaptation law, about 35 %),
 `Kinematics::frame` with its inlined `sin_cos` (about 35 %), the step loop and delay line (about
@@ -605,9 +608,9 @@ in SIMD lanes.
 
 **Sweep versus 100 x `teleop sim` (goal 50 x: not met; see the table for the ratio, 4-5 x without
 figures and 10-14 x with them in the runs so far).** The sweep
-is bounded by the simulator (about 7.5 ms per run per core, two cores). One `teleop sim` costs
+is bounded by the simulator (section 1's time per run, per core, two cores). One `teleop sim` cost
 about 20 ms without figures (process start and Zenoh's static initialisation, the run, writing
-2 001 CSV rows and the summary) and about 50 ms with them. A 50 x margin would need the sweep's
+2 001 CSV rows and the summary) and about 50 ms with them when profiled. A 50 x margin would need the sweep's
 runs to cost under 0.5 ms, far below what 20 000 RK4 steps of two arms cost here.
 
 **Real-time loop (goal p99 <= 1 ms at 1 kHz: met).** `sleep-spin` (timer slack 1 us, sleep until

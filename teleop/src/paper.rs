@@ -6,6 +6,7 @@
 use crate::output::SimSummary;
 use crate::{report, run, sim_cmd};
 use anyhow::{Context, Result};
+use common::controller::GravityEstimator;
 use common::metrics::{RunMetrics, StabilityCondition};
 use common::scenario::{Scenario, PAPER_TOML};
 use common::sim::DelayModel;
@@ -247,15 +248,69 @@ fn report_markdown(rows: &[Row], distributed: bool) -> String {
     let _ = writeln!(s, "# Reproduction of Section 4 of \"An Adaptive Regulator for Space Teleoperation System in Task Space\"\n");
     let _ = writeln!(s, "Written by `teleop paper{}` (teleop {}). Every number below comes from the run folders next to this file; rerun the command to refresh it.\n", if distributed { " --distributed" } else { "" }, env!("CARGO_PKG_VERSION"));
     let _ = writeln!(s, "## Setup\n");
-    let _ = writeln!(s, "- Master (lab): m1 = 10 kg, m2 = 7 kg, l1 = 0.7 m, l2 = 0.5 m, g = 9.81 m/s², its own gravity known. Slave: m1 = 7 kg, m2 = 5 kg, l1 = 0.5 m, l2 = 0.4 m, g = 5 or 1 m/s², unknown to its controller except in the `known` case.");
+    // Every setup figure is read from the scenarios the cases ran.
+    let (ma, sa) = (&paper.master.arm, &paper.slave.arm);
+    let gs: Vec<String> = CASES
+        .iter()
+        .filter(|c| c.mode == "known")
+        .map(|c| format!("{}", c.g))
+        .collect();
+    let _ = writeln!(s, "- Master (lab): m1 = {} kg, m2 = {} kg, l1 = {} m, l2 = {} m, g = {} m/s², its own gravity known. Slave: m1 = {} kg, m2 = {} kg, l1 = {} m, l2 = {} m, g = {} m/s², unknown to its controller except in the `known` case.", ma.m1_kg, ma.m2_kg, ma.l1_m, ma.l2_m, ma.g_m_s2, sa.m1_kg, sa.m2_kg, sa.l1_m, sa.l2_m, gs.join(" or "));
+    let gamma_of = |sc: &Scenario| match sc.slave.controller.gravity {
+        GravityEstimator::Adaptive { gamma } | GravityEstimator::AdaptiveFiltered { gamma, .. } => {
+            format!("[{}, {}]", gamma[0], gamma[1])
+        }
+        _ => "-".into(),
+    };
+    let adaptive = CASES
+        .iter()
+        .find(|c| c.mode == "adaptive")
+        .and_then(|c| c.scenario().ok());
+    let filtered = CASES
+        .iter()
+        .find(|c| c.mode == "adaptive-filtered")
+        .and_then(|c| c.scenario().ok());
     let _ = writeln!(
         s,
-        "- Gains Km = {}, Bm = {}, Ks = {}, Bs = {}; Gamma_s = Gamma_m = 0.1 I; a_hat(0) = 0.",
-        c.km, c.bm, c.ks, c.bs
+        "- Gains Km = {}, Bm = {}, Ks = {}, Bs = {}; Gamma_s = diag {}; a_hat(0) = [{}, {}].",
+        c.km,
+        c.bm,
+        c.ks,
+        c.bs,
+        adaptive
+            .as_ref()
+            .map_or("-".into(), |l| gamma_of(&l.scenario)),
+        paper.slave.a_hat0[0],
+        paper.slave.a_hat0[1]
     );
-    let _ = writeln!(s, "- Delays Tm(t) = 0.3 + 0.2 sin t, Ts(t) = 1.1 + 0.2 sin t (bounds {} s and {} s); operator force: the notes' rotating profile, 10 N for 10 s. 20 s at dt = 1 ms, RK4, continuous-delay model (history interpolated at each stage).", c.tm_bar_s, c.ts_bar_s);
-    let _ = writeln!(s, "- x_m(0) = [0.7830, 0.8562] m, x_s(0) = [0.7794, 0.25] m. |x_m(0)| = 1.160 m is out of the slave's reach (0.9 m): tracking drives the slave through its singular stretched pose, where Assumption 1 fails; the controller needs no J^-1 there and the run stays finite.");
-    let _ = writeln!(s, "- `adaptive-filtered` is our addition, not the paper's: `a_hat' = -Gamma (R^T q' + lambda R^T J^T e)` projected onto [a_min, a_max], with Gamma = 100 I, lambda = 2, box [0, 0]..[50, 100].\n");
+    let _ = writeln!(s, "- Delays Tm(t) = {}, Ts(t) = {} (bounds {} s and {} s); operator force: {}. {} s at dt = {} ms, RK4, continuous-delay model (history interpolated at each stage).", delay_text(&paper.tm), delay_text(&paper.ts), c.tm_bar_s, c.ts_bar_s, operator_text(&paper), paper.duration_s, paper.dt_s * 1e3);
+    let (xm0, xs0) = (paper.master.x0_m, paper.slave.x0_m);
+    let reach = sa.l1_m + sa.l2_m;
+    let _ = writeln!(
+        s,
+        "- x_m(0) = [{:.4}, {:.4}] m, x_s(0) = [{:.4}, {:.4}] m. |x_m(0)| = {:.3} m{}",
+        xm0[0],
+        xm0[1],
+        xs0[0],
+        xs0[1],
+        xm0.norm(),
+        if xm0.norm() > reach {
+            format!(" is out of the slave's reach ({reach} m): tracking drives the slave through its singular stretched pose, where Assumption 1 fails; the controller needs no J^-1 there and the run stays finite.")
+        } else {
+            format!(", within the slave's reach ({reach} m).")
+        }
+    );
+    if let Some(GravityEstimator::AdaptiveFiltered {
+        gamma,
+        lambda,
+        a_min,
+        a_max,
+    }) = filtered
+        .as_ref()
+        .map(|l| l.scenario.slave.controller.gravity)
+    {
+        let _ = writeln!(s, "- `adaptive-filtered` is our addition, not the paper's: `a_hat' = -Gamma (R^T q' + lambda R^T J^T e)` projected onto [a_min, a_max], with Gamma = diag [{}, {}], lambda = {} 1/(m² s), box [{}, {}]..[{}, {}].\n", gamma[0], gamma[1], lambda, a_min[0], a_min[1], a_max[0], a_max[1]);
+    }
     let _ = writeln!(s, "Condition (11): 2 Bm Bs = {:.0} {} Km Ks (Tm_bar² + Ts_bar²) = {:.0}: it {}. (The proof's step (20) needs only 4 Bm Bs = {:.0} > Km Ks (Tm_bar + Ts_bar)² = {:.0}.)\n", c.lhs, if c.holds { ">" } else { "<=" }, c.rhs, if c.holds { "holds" } else { "does not hold" }, c.weak_lhs, c.weak_rhs);
     let _ = writeln!(s, "Figures 1 and 2 (delays and operator force, the same in every case): ![delays](g5-known/plots/delays.png) ![operator force](g5-known/plots/operator_force.png)\n");
     let _ = writeln!(s, "## Results\n");
@@ -335,6 +390,43 @@ fn report_markdown(rows: &[Row], distributed: bool) -> String {
     s
 }
 
+/// `T(t)` as the report prints it.
+fn delay_text(p: &common::delay::DelayProfile) -> String {
+    use common::delay::DelayProfile as D;
+    match p {
+        D::Constant { delay_s } => format!("{delay_s} s"),
+        D::Sinusoid {
+            offset_s,
+            amplitude_s,
+            omega_rad_s,
+            phase_rad,
+        } => {
+            let w = if *omega_rad_s == 1.0 {
+                String::new()
+            } else {
+                format!("{omega_rad_s} ")
+            };
+            let ph = if *phase_rad == 0.0 {
+                String::new()
+            } else {
+                format!(" + {phase_rad}")
+            };
+            format!("{offset_s} + {amplitude_s} sin({w}t{ph})").replace("sin(t)", "sin t")
+        }
+        other => format!("{other:?}"),
+    }
+}
+
+/// The operator force as the report prints it.
+fn operator_text(sc: &Scenario) -> String {
+    match sc.operator {
+        common::operator::Operator::Rotating { amplitude_n, omega_rad_s, active_s, ramp_s } => format!(
+            "the notes' rotating profile, {amplitude_n} N at {omega_rad_s:.4} rad/s for {active_s} s with {ramp_s} s raised-cosine ramps"
+        ),
+        ref other => format!("{other:?}"),
+    }
+}
+
 fn findings(rows: &[Row]) -> String {
     let mut s = String::new();
     let l5 = |id: &str| find(rows, id).tracking.rms_last5s_m;
@@ -371,9 +463,29 @@ fn findings(rows: &[Row]) -> String {
             fest.slave_a_hat_final[1]
         );
     }
+    // The closing paragraph: which way it reads is decided by the numbers above it.
+    let gamma = match Scenario::from_toml_str(PAPER_TOML, &CASES[2].overrides())
+        .map(|sc| sc.slave.controller.gravity)
+    {
+        Ok(GravityEstimator::Adaptive { gamma }) => gamma.max(),
+        _ => f64::NAN,
+    };
+    let gain = |g: &str| {
+        let (n, a) = (l5(&format!("g{g}-none")), l5(&format!("g{g}-adaptive")));
+        (a - n) / n
+    };
+    let reproduced = ["5", "1"].iter().all(|g| gain(g) < -0.5);
+    let filtered_close = ["5", "1"].iter().all(|g| {
+        l5(&format!("g{g}-adaptive-filtered")) <= 1.5 * l5(&format!("g{g}-known")).max(1e-4)
+    });
     let _ = writeln!(
         s,
-        "\nThe paper claims (Figures 5 and 8) that its adaptive regulator removes the offset that appears without gravity compensation (Figures 4 and 7). With its law as printed (transpose corrected) and its Gamma = 0.1, that does not reproduce: the law integrates exactly to a_hat(t) = a_hat(0) - Gamma (phi(q(t)) - phi(q(0))) with phi(q) = [sin(q1+q2), sin q1], so each component of a_hat can move by at most 2 Gamma = 0.2 N m while the true a is [10, 30] N m at g = 5. The law has no term that grows with a steady position error, so a constant gravity offset is never learned. A law that also uses the position error (our `adaptive-filtered`, in the spirit of Nuño, Ortega and Basañez, 2010) does learn a and brings the error down to the known-gravity level."
+        "\nThe paper claims (Figures 5 and 8) that its adaptive regulator removes the offset that appears without gravity compensation (Figures 4 and 7). With its law as printed (transpose corrected) and its Gamma = {gamma}, that {}: the law integrates exactly to a_hat(t) = a_hat(0) - Gamma (phi(q(t)) - phi(q(0))) with phi(q) = [sin(q1+q2), sin q1], so each component of a_hat can move by at most 2 Gamma = {} N m, while the true a is [{:.0}, {:.0}] N m at g = 5. The law has no term that grows with a steady position error, so a constant gravity offset is never learned. A law that also uses the position error (our `adaptive-filtered`, in the spirit of Nuño, Ortega and Basañez, 2010) {}.",
+        if reproduced { "reproduces here (the last 5 s error falls by more than half at both g)" } else { "does not reproduce (the last 5 s error falls by less than half at one g or both)" },
+        2.0 * gamma,
+        find(rows, "g5-adaptive").estimates.slave_a_true[0],
+        find(rows, "g5-adaptive").estimates.slave_a_true[1],
+        if filtered_close { "does learn a and brings the error within 1.5 times the known-gravity level at both g" } else { "does not bring the error within 1.5 times the known-gravity level at both g" }
     );
     s
 }

@@ -207,7 +207,8 @@ pub struct RawController {
     /// Initial estimate `a_hat(0)`, N m (default zero).
     #[serde(default)]
     pub a_hat0: [f64; 2],
-    /// Position-error weight of `adaptive-filtered`, 1/s, >= 0 (required there).
+    /// Position-error weight of `adaptive-filtered`, 1/(m^2 s), >= 0 (required there): it
+    /// scales `J^T e` (m^2) to the unit of `R^T q'` (1/s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lambda: Option<f64>,
     /// Projection box lower corner of `adaptive-filtered`, N m (required there).
