@@ -12,10 +12,13 @@
 //!
 //! - `relay`: the shared state, the per-stream models and the checks on arrival;
 //! - `schedule`: the scheduler thread (real time and lockstep);
-//! - `report`: `channel.csv` (one row per sample, streamed) and `channel.json`.
+//! - `report`: `channel.csv` (one row per sample, streamed) and `channel.json`;
+//! - `record`: the recording thread, `run.mcap` and the live view (`--live ADDR`), with the
+//!   arms' telemetry (their logged rows and log lines) and every sample's fate.
 //!
 //! It also runs the coordinated start (see `net::start`) and stops when both arms are gone.
 
+pub mod record;
 pub mod relay;
 pub mod report;
 pub mod schedule;
@@ -50,6 +53,59 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     // The run folder's resolved scenario: whoever collects the run (`teleop collect`) reads it.
     net::files::write_if_changed(&args.out.join("scenario.toml"), &loaded.resolved_toml)?;
+    // The live view first: an address that cannot be bound is bad input, before any waiting.
+    let live = match &args.live {
+        Some(addr) => {
+            let l = telemetry::Live::start(addr).map_err(|e| net::exit::BadInput(e.to_string()))?;
+            tracing::info!(
+                "channel-emulator: live view on ws://{} (Foxglove: open a connection to it)",
+                l.addr()
+            );
+            Some(l)
+        }
+        None => None,
+    };
+    let recording = if args.no_record && live.is_none() {
+        None
+    } else {
+        let info = telemetry::RunInfo {
+            kind: "run".into(),
+            clock: args.clock.name().into(),
+            scenario_toml: loaded.resolved_toml.clone(),
+            scenario_sha256: loaded.sha256_hex.clone(),
+            extra: [
+                ("delay_model".to_string(), "sampled".to_string()),
+                ("session".to_string(), args.session.clone()),
+            ]
+            .into(),
+        };
+        let path = args.out.join("run.mcap");
+        let recorder = telemetry::Recorder::new(
+            &sc,
+            &info,
+            (!args.no_record).then_some(path.as_path()),
+            live,
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Some(record::start(recorder))
+    };
+    let record_tx = recording.as_ref().map(|(tx, _)| tx.clone());
+    let wall = |clock: &SystemClock| (!lockstep).then(|| clock.now_unix_ns());
+    let say = |t_s: f64, level: telemetry::LogLevel, text: String| {
+        match level {
+            telemetry::LogLevel::Warning => tracing::warn!("{text}"),
+            _ => tracing::info!("{text}"),
+        }
+        if let Some(tx) = &record_tx {
+            tx.send(record::Item::Log(
+                t_s,
+                level,
+                "channel-emulator".into(),
+                text,
+                wall(&clock),
+            ));
+        }
+    };
     let session = session::open(args.zenoh.config(
         Identity::ChannelEmulator,
         &[],
@@ -84,16 +140,19 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .and_then(|r| r.estimate(Duration::from_millis(300)))
     {
         Some(e) => {
-            tracing::warn!(
-                "channel-emulator: the arms are already running; rejoining their session at t = {:.3} s",
-                (clock.now_unix_ns() as f64 - e as f64) * 1e-9
+            let t = (clock.now_unix_ns() as f64 - e as f64) * 1e-9;
+            say(
+                t,
+                telemetry::LogLevel::Warning,
+                format!("channel-emulator: the arms are already running; rejoining their session at t = {t:.3} s"),
             );
             e
         }
         None => fresh,
     };
     drop(running);
-    let log = ChannelLog::create(&args.out.join("channel.csv"))?;
+    let mut log = ChannelLog::create(&args.out.join("channel.csv"))?;
+    log.recorder = record_tx.clone();
     let shared = Arc::new(Shared {
         relay: Mutex::new(Relay::new(
             &sc,
@@ -125,6 +184,67 @@ pub fn run(args: NodeArgs) -> Result<()> {
             .wait()
             .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_states()))?
     };
+    // Both arms' telemetry (logged rows, log lines, end markers) to the recorder.
+    let ended: Arc<[std::sync::atomic::AtomicBool; 2]> = Arc::new(Default::default());
+    let _telemetry_sub = match &record_tx {
+        Some(tx) => {
+            let tx = tx.clone();
+            let ended = ended.clone();
+            let session_name = args.session.clone();
+            let arrival_clock = clock.clone();
+            let prefix = format!("{}/", keys.root());
+            Some(
+                session
+                    .declare_subscriber(keys.all_telemetry())
+                    .callback(move |sample| {
+                        let key = sample.key_expr().as_str();
+                        let Some(side) = key
+                            .strip_prefix(&prefix)
+                            .and_then(|k| k.strip_suffix("/telemetry"))
+                            .and_then(relay::stream_side)
+                        else {
+                            return;
+                        };
+                        let Ok(msg) = net::wire::decode::<net::wire::TelemetryMsg>(
+                            &sample.payload().to_bytes(),
+                        ) else {
+                            return;
+                        };
+                        if msg.session != session_name {
+                            return;
+                        }
+                        let wall = (!lockstep).then(|| arrival_clock.now_unix_ns());
+                        let item = match msg.item {
+                            net::wire::TelemetryItem::Row(r) => record::Item::Row(side, r, wall),
+                            net::wire::TelemetryItem::Log { t_s, level, text } => {
+                                record::Item::Log(
+                                    t_s,
+                                    match level {
+                                        net::wire::LogLevel::Info => telemetry::LogLevel::Info,
+                                        net::wire::LogLevel::Warning => {
+                                            telemetry::LogLevel::Warning
+                                        }
+                                        net::wire::LogLevel::Error => telemetry::LogLevel::Error,
+                                    },
+                                    side.name().into(),
+                                    text,
+                                    wall,
+                                )
+                            }
+                            net::wire::TelemetryItem::End { rows } => {
+                                ended[side_index(side)]
+                                    .store(true, std::sync::atomic::Ordering::Release);
+                                record::Item::End(side, rows)
+                            }
+                        };
+                        tx.send(item);
+                    })
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_telemetry()))?,
+            )
+        }
+        None => None,
+    };
     let start_msg = StartMsg {
         session: args.session.clone(),
         epoch_unix_ns: epoch,
@@ -132,9 +252,13 @@ pub fn run(args: NodeArgs) -> Result<()> {
         clock: args.clock,
     };
     start::announce(&start_pub, &start_msg)?;
-    tracing::info!(
-        "channel-emulator: both arms present; t = 0 at unix {epoch} ns ({} clock)",
-        args.clock.name()
+    say(
+        0.0,
+        telemetry::LogLevel::Info,
+        format!(
+            "channel-emulator: both arms present; t = 0 at unix {epoch} ns ({} clock)",
+            args.clock.name()
+        ),
     );
 
     // Announcer and presence watcher: a thread that repeats the start and notices when the
@@ -260,7 +384,36 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .collect();
     let grants = relay.grants_sent;
     let [m2s, s2m] = relay.log.finish()?;
+    relay.log.recorder = None;
     drop(relay);
+    // The arms' last telemetry may trail their last states: wait for both end markers, a
+    // little, then close the log.
+    let recording = match recording {
+        Some((tx, thread)) => {
+            let deadline = Instant::now() + Duration::from_secs(2);
+            while Instant::now() < deadline
+                && !ended
+                    .iter()
+                    .all(|e| e.load(std::sync::atomic::Ordering::Acquire))
+            {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            drop(_telemetry_sub);
+            let t_end = sc.duration_s;
+            say(
+                t_end,
+                telemetry::LogLevel::Info,
+                format!(
+                    "channel-emulator: master->slave {} samples, {} delivered; slave->master {} samples, {} delivered; rejected {:?}",
+                    m2s.samples, m2s.delivered, s2m.samples, s2m.delivered, rejected
+                ),
+            );
+            drop(record_tx);
+            drop(tx);
+            Some(thread.join())
+        }
+        None => None,
+    };
     let report = ChannelReport {
         session: args.session.clone(),
         completed: reason.is_none(),
@@ -274,6 +427,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         secure: args.zenoh.tls.is_some(),
         grants,
         cpu_time_s: net::stats::cpu_time_s(),
+        recording,
     };
     net::files::write_json(&args.out.join("channel.json"), &report)?;
     drop(_sub);

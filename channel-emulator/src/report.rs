@@ -81,12 +81,17 @@ pub struct ChannelReport {
     pub grants: u64,
     /// CPU time used by the emulator process, s (user + system).
     pub cpu_time_s: f64,
+    /// What went to `run.mcap` and the live view (absent with `--no-record` and no `--live`).
+    #[serde(default)]
+    pub recording: Option<crate::record::RecordReport>,
 }
 
 /// The `channel.csv` writer and the running figures of each direction.
 pub struct ChannelLog {
     csv: CsvWriter<ChannelRecord>,
     dirs: [Counts; 2],
+    /// Where each final record also goes (`run.mcap`, the live view).
+    pub recorder: Option<crate::record::RecordTx>,
 }
 
 #[derive(Default)]
@@ -108,6 +113,7 @@ impl ChannelLog {
         Ok(ChannelLog {
             csv: CsvWriter::create(path)?,
             dirs: Default::default(),
+            recorder: None,
         })
     }
 
@@ -151,6 +157,9 @@ impl ChannelLog {
         }
         if let Err(e) = self.csv.write(r) {
             tracing::warn!("channel-emulator: {e:#}");
+        }
+        if let Some(tx) = &self.recorder {
+            tx.send(crate::record::Item::Channel(r.clone(), r.published_unix_ns));
         }
     }
 

@@ -22,7 +22,8 @@ pub enum OnOutage {
 }
 
 /// State of the link at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum LinkState {
     /// No sample yet, within the expected first delay.
     Waiting,
@@ -30,6 +31,17 @@ pub enum LinkState {
     Up,
     /// Silent for longer than the timeout.
     Lost,
+}
+
+impl LinkState {
+    /// The name in logs and in `<side>.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkState::Waiting => "waiting",
+            LinkState::Up => "up",
+            LinkState::Lost => "lost",
+        }
+    }
 }
 
 /// Outage figures of one arm's input, part of `summary.json`.

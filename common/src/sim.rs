@@ -17,7 +17,7 @@ use crate::metrics::{metrics_from_rows, Faults, RunMetrics};
 use crate::rk4;
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
-use crate::tick::{ArmLoop, Receiver};
+use crate::tick::{ArmLoop, Receiver, SideRow};
 pub use crate::trajectory::TrajectoryRow;
 use crate::{Side, Vec2};
 use nalgebra::SVector;
@@ -148,6 +148,8 @@ pub trait Sink {
     fn row(&mut self, row: &TrajectoryRow);
     /// The fate of one sample (sampled model only).
     fn channel(&mut self, _record: ChannelRecord) {}
+    /// The two arms' own rows behind the next [`Sink::row`] (sampled model only).
+    fn sides(&mut self, _master: &SideRow, _slave: &SideRow) {}
 }
 
 /// A sink that keeps everything (what [`simulate`] returns).
@@ -205,6 +207,7 @@ fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, ContactSta
         let om = master.finish(i, to_master.release(t));
         let os = slave.finish(i, to_slave.release(t));
         if let (Some(m), Some(s)) = (om.row, os.row) {
+            sink.sides(&m, &s);
             sink.row(&TrajectoryRow::from_sides(sc, &m, &s));
         }
     }

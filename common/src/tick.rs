@@ -165,6 +165,8 @@ pub struct SideRow {
     /// The coupling force of the half of (8) actually applied, `-k e - b x'` (on the master:
     /// what the operator feels), N.
     pub f_coupling_n: Vec2,
+    /// The link supervisor's view of this arm's input at this tick.
+    pub link: LinkState,
 }
 
 /// What a tick reports besides the new state.
@@ -293,6 +295,7 @@ impl ArmLoop {
             f_h_n: out.f_h_n,
             f_env_n: out.f_env_n,
             f_coupling_n: out.f_coupling_n,
+            link,
         });
         if i < self.steps {
             self.saturated_ticks += self.arm.saturates(&self.state, x_used) as u64;

@@ -14,7 +14,7 @@ use crate::secure::Identity;
 use crate::session::{self, Keys, DEFAULT_ENDPOINT};
 use crate::start;
 use crate::stats::{spread, Spread};
-use crate::wire::{encode, ClockMode, StateMsg};
+use crate::wire::{encode, ClockMode, LogLevel, StateMsg, TelemetryItem, TelemetryMsg};
 use anyhow::{bail, Context, Result};
 use common::channel::ChannelModel;
 use common::link::{LinkState, OnOutage};
@@ -36,6 +36,82 @@ const SENDER_FLUSH: Duration = Duration::from_secs(5);
 
 /// A tick later than this after its deadline counts as late, ns (a tenth of a 1 kHz period).
 pub const LATE_THRESHOLD_NS: u64 = 100_000;
+
+/// Telemetry items the sender thread may hold: 2.5 s of rows at the default 100 rows/s.
+const TELEMETRY_QUEUE: usize = 256;
+
+/// What the loop hands to the sender thread.
+enum Outgoing {
+    /// A state, to publish now.
+    State(Vec<u8>),
+    /// A telemetry item is waiting in the telemetry queue.
+    Telemetry,
+}
+
+/// The arm's telemetry: rows and log lines queued for the sender thread, never waited on in
+/// real time (a full queue drops the item and counts it); in lockstep it waits, as states do.
+struct Telemetry {
+    session: String,
+    queue: std::sync::mpsc::SyncSender<Vec<u8>>,
+    outbox: std::sync::mpsc::SyncSender<Outgoing>,
+    rows: u64,
+    dropped: u64,
+    lockstep: bool,
+}
+
+impl Telemetry {
+    /// Queue `item`; with `wait`, for room up to a second (a cut link may hold the sender).
+    fn send(&mut self, item: TelemetryItem, wait: bool) -> bool {
+        let mut payload = encode(&TelemetryMsg {
+            session: self.session.clone(),
+            item,
+        });
+        let deadline = std::time::Instant::now() + Duration::from_secs(1);
+        loop {
+            match self.queue.try_send(payload) {
+                Ok(()) => break,
+                Err(std::sync::mpsc::TrySendError::Full(p))
+                    if wait && std::time::Instant::now() < deadline =>
+                {
+                    payload = p;
+                    std::thread::sleep(Duration::from_micros(20));
+                }
+                Err(_) => {
+                    self.dropped += 1;
+                    return false;
+                }
+            }
+        }
+        // The sender learns of it through the outbox, in order with the states; if that is
+        // full the item waits for the next state's turn.
+        let _ = self.outbox.try_send(Outgoing::Telemetry);
+        true
+    }
+    fn row(&mut self, row: ArmRow) {
+        if self.send(TelemetryItem::Row(row), self.lockstep) {
+            self.rows += 1;
+        }
+    }
+    /// A log line: to the program's log and to the run's.
+    fn log(&mut self, t_s: f64, level: LogLevel, text: String) {
+        match level {
+            LogLevel::Info => tracing::info!("{text}"),
+            LogLevel::Warning => tracing::warn!("{text}"),
+            LogLevel::Error => tracing::error!("{text}"),
+        }
+        let mut cut = text.len().min(crate::wire::MAX_LOG_TEXT_BYTES);
+        while !text.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        let text = text[..cut].to_string();
+        self.send(TelemetryItem::Log { t_s, level, text }, self.lockstep);
+    }
+    /// The end marker: how many rows the recorder should have.
+    fn end(&mut self) {
+        let rows = self.rows;
+        self.send(TelemetryItem::End { rows }, true);
+    }
+}
 
 /// One logged tick of an arm: the `<side>.csv` row.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -84,6 +160,13 @@ pub struct ArmRow {
     pub fc2_n: f64,
     /// How late this tick started, us.
     pub lateness_us: f64,
+    /// The link supervisor's view of the arm's input (`waiting`, `up`, `lost`).
+    #[serde(default = "link_up")]
+    pub link: LinkState,
+}
+
+fn link_up() -> LinkState {
+    LinkState::Up
 }
 
 /// Tick timing of an arm.
@@ -125,6 +208,9 @@ pub struct ArmReport {
     /// for longer than the queue holds).
     #[serde(default)]
     pub send_overflow: u64,
+    /// Telemetry items (rows, log lines) dropped at a full queue (real time only).
+    #[serde(default)]
+    pub telemetry_dropped: u64,
     /// CPU time of the process, s (user + system).
     pub cpu_time_s: f64,
     /// Outages of the input.
@@ -160,6 +246,7 @@ impl ArmRow {
             fc1_n: r.f_coupling_n[0],
             fc2_n: r.f_coupling_n[1],
             lateness_us,
+            link: r.link,
         }
     }
 
@@ -177,6 +264,7 @@ impl ArmRow {
             f_h_n: Vec2::new(self.fh1_n, self.fh2_n),
             f_env_n: Vec2::new(self.fe1_n, self.fe2_n),
             f_coupling_n: Vec2::new(self.fc1_n, self.fc2_n),
+            link: self.link,
         }
     }
 }
@@ -217,20 +305,52 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         .priority(Priority::RealTime)
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.state(side)))?;
-    let (outbox, outgoing) = std::sync::mpsc::sync_channel::<Vec<u8>>(SEND_QUEUE);
+    // Telemetry (the logged rows and log lines, for the run's MCAP log and live view) goes
+    // through the same sender thread, after the states, at a lower priority: nothing in the
+    // control path reads it.
+    let telemetry_publisher = session
+        .declare_publisher(keys.telemetry(side))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::DataLow)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.telemetry(side)))?;
+    let (outbox, outgoing) = std::sync::mpsc::sync_channel::<Outgoing>(SEND_QUEUE);
+    let (telemetry_box, telemetry_out) = std::sync::mpsc::sync_channel::<Vec<u8>>(TELEMETRY_QUEUE);
     let state_key = keys.state(side);
+    let telemetry_key = keys.telemetry(side);
     let (sender_done, sender_finished) = std::sync::mpsc::channel::<()>();
     std::thread::Builder::new()
         .name(format!("{side}-send"))
         .spawn(move || {
-            for payload in outgoing {
+            for out in outgoing {
+                let (publisher, key, payload) = match out {
+                    Outgoing::State(p) => (&publisher, &state_key, p),
+                    Outgoing::Telemetry => match telemetry_out.try_recv() {
+                        Ok(p) => (&telemetry_publisher, &telemetry_key, p),
+                        Err(_) => continue,
+                    },
+                };
                 if let Err(e) = publisher.put(payload).wait() {
-                    tracing::warn!("publishing on {state_key}: {e}");
+                    tracing::warn!("publishing on {key}: {e}");
+                }
+            }
+            // What telemetry is left once the loop has ended (its end marker included).
+            for p in telemetry_out.try_iter() {
+                if let Err(e) = telemetry_publisher.put(p).wait() {
+                    tracing::warn!("publishing on {telemetry_key}: {e}");
                 }
             }
             let _ = sender_done.send(());
         })
         .context("starting the sender thread")?;
+    let mut telemetry = Telemetry {
+        session: args.session.clone(),
+        queue: telemetry_box,
+        outbox: outbox.clone(),
+        rows: 0,
+        dropped: 0,
+        lockstep: args.clock == ClockMode::Lockstep,
+    };
     let remote = side.other();
     // In lockstep the other arm may run ahead of this one by its own lookahead.
     let ahead_s = ChannelModel::new(&sc, side).min_delay_s() + sc.dt_s;
@@ -273,11 +393,15 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         l.set_now(epoch);
     }
     inbox.lock().expect("inbox lock").set_epoch(epoch);
-    tracing::info!(
-        "{side}: t = 0 at unix {epoch} ns; running {} steps of {} s ({} clock)",
-        sc.steps,
-        sc.dt_s,
-        args.clock.name()
+    telemetry.log(
+        0.0,
+        LogLevel::Info,
+        format!(
+            "{side}: t = 0 at unix {epoch} ns; running {} steps of {} s ({} clock)",
+            sc.steps,
+            sc.dt_s,
+            args.clock.name()
+        ),
     );
 
     let mut arm = ArmLoop::new(&sc, side);
@@ -308,14 +432,14 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
                 break;
             }
         };
-        let payload = encode(&StateMsg {
+        let payload = Outgoing::State(encode(&StateMsg {
             session: args.session.clone(),
             seq: sample.seq,
             t_send_s: sample.t_send_s,
             send_unix_ns: clock.now_unix_ns(),
             x_m: [sample.x_m[0], sample.x_m[1]],
             xd_m_s: [sample.xd_m_s[0], sample.xd_m_s[1]],
-        });
+        }));
         // Lockstep waits for room (nothing may be lost), still answering a stop; real time
         // drops and counts.
         let mut handed = outbox.try_send(payload);
@@ -343,22 +467,30 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         let held = inbox.lock().expect("inbox lock").release(t);
         let out = arm.finish(i, held);
         match out.link_change {
-            Some((_, LinkState::Lost)) => tracing::warn!(
-                "{side}: input silent for more than {} s at t = {t:.3} s: {}",
-                sc.link.timeout_s,
-                if damp {
-                    "damping and gravity only"
-                } else {
-                    "holding the last received position"
-                }
+            Some((_, LinkState::Lost)) => telemetry.log(
+                t,
+                LogLevel::Warning,
+                format!(
+                    "{side}: input silent for more than {} s at t = {t:.3} s: {}",
+                    sc.link.timeout_s,
+                    if damp {
+                        "damping and gravity only"
+                    } else {
+                        "holding the last received position"
+                    }
+                ),
             ),
-            Some((LinkState::Lost, LinkState::Up)) => {
-                tracing::info!("{side}: input back at t = {t:.3} s, tracking again")
-            }
+            Some((LinkState::Lost, LinkState::Up)) => telemetry.log(
+                t,
+                LogLevel::Info,
+                format!("{side}: input back at t = {t:.3} s, tracking again"),
+            ),
             _ => {}
         }
         if let Some(r) = out.row {
-            rows.push(ArmRow::of(&r, lateness_ns as f64 * 1e-3));
+            let row = ArmRow::of(&r, lateness_ns as f64 * 1e-3);
+            telemetry.row(row);
+            rows.push(row);
         }
         if i < sc.steps {
             lateness_us.push(lateness_ns as f64 * 1e-3);
@@ -368,6 +500,12 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         }
     }
     let loop_wall_s = loop_started.map_or(0.0, |t| t.elapsed().as_secs_f64());
+    if let Some(r) = &reason {
+        telemetry.log(arm.t_s(arm.stepped()), LogLevel::Error, r.clone());
+    }
+    telemetry.end();
+    let telemetry_dropped = telemetry.dropped;
+    drop(telemetry);
     // Let the sender hand over what it holds before the liveliness token goes (the emulator
     // takes the token's end to mean no more samples will come); bounded, because a dead link
     // can block a put, and a stopped run must still write its files.
@@ -403,6 +541,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         inbox: inbox.lock().expect("inbox lock").report(),
         published,
         send_overflow,
+        telemetry_dropped,
         cpu_time_s: crate::stats::cpu_time_s(),
         link: arm.link_stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
         saturated_ticks: arm.saturated_ticks(),

@@ -45,6 +45,13 @@ pub struct NodeArgs {
     /// after its tick and is used one tick late (counted as late).
     #[arg(long, default_value_t = DEFAULT_RELAY_LEAD_S)]
     pub relay_lead_s: f64,
+    /// Channel emulator: serve the run live over the Foxglove WebSocket protocol on ADDR
+    /// (`IP:PORT`, default 127.0.0.1:8765). It sees both arms' streams.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// Channel emulator: write no `run.mcap` (the capacity benchmark's synthetic streams).
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 /// Default of `--relay-lead-s`: above the longest stalls seen on this kind of machine (the

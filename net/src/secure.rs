@@ -10,9 +10,9 @@
 //!
 //! | identity           | may put                          | receives (egress from the emulator)        |
 //! |--------------------|----------------------------------|--------------------------------------------|
-//! | `master`           | `teleop/*/master/state`          | `start`, `slave/state/delayed`             |
-//! | `slave`            | `teleop/*/slave/state`           | `start`, `master/state/delayed`            |
-//! | `channel-emulator` | `start`, `*/state/delayed`       | the arms' raw states                       |
+//! | `master`           | `teleop/*/master/{state,telemetry}` | `start`, `slave/state/delayed`             |
+//! | `slave`            | `teleop/*/slave/{state,telemetry}`  | `start`, `master/state/delayed`            |
+//! | `channel-emulator` | `start`, `*/state/delayed`       | the arms' raw states and telemetry         |
 //! | `observer`         | nothing                          | raw and delayed states (the live view)     |
 //!
 //! The emulator is the gate: it enforces the table on what enters it, and that is what stops a
@@ -189,7 +189,7 @@ pub fn acl(who: Identity) -> Value {
                     &put,
                     "ingress",
                     &["put"],
-                    &keys(&[&format!("{me}/state")]),
+                    &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
                 ));
                 rules.push(rule(
                     &sub,
@@ -244,7 +244,7 @@ pub fn acl(who: Identity) -> Value {
                     "to-emulator",
                     "egress",
                     &["put"],
-                    &keys(&[&format!("{me}/state")]),
+                    &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
                 ),
                 rule(
                     "own-declarations",

@@ -232,6 +232,14 @@ impl Keys {
     pub fn delayed(&self, side: common::Side) -> String {
         format!("{}/{}/state/delayed", self.root, side.name())
     }
+    /// Where `side` publishes its telemetry (logged rows and log lines).
+    pub fn telemetry(&self, side: common::Side) -> String {
+        format!("{}/{}/telemetry", self.root, side.name())
+    }
+    /// Both arms' telemetry.
+    pub fn all_telemetry(&self) -> String {
+        format!("{}/*/telemetry", self.root)
+    }
     /// Every stream's raw state (`teleop/<session>/*/state`).
     pub fn all_states(&self) -> String {
         format!("{}/*/state", self.root)

@@ -268,6 +268,93 @@ impl WireMessage for ReceivedMsg {
     const KIND: u8 = 5;
 }
 
+/// Longest log line an arm sends, bytes (the rest is cut at a character boundary).
+pub const MAX_LOG_TEXT_BYTES: usize = 512;
+
+/// What an arm shows of itself besides its state: the rows it logs and its log lines, on its
+/// telemetry topic, for the run's MCAP log and live view (the channel emulator records them).
+/// Nothing in the control path reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TelemetryMsg {
+    /// Session name.
+    pub session: String,
+    /// The item.
+    pub item: TelemetryItem,
+}
+
+/// One telemetry item.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum TelemetryItem {
+    /// A logged tick: the `<side>.csv` row.
+    Row(crate::arm_node::ArmRow),
+    /// A log line at simulation time `t_s`.
+    Log {
+        /// Simulation time, s.
+        t_s: f64,
+        /// Severity.
+        level: LogLevel,
+        /// The line.
+        text: String,
+    },
+    /// The arm's last item: it logged `rows` rows in all.
+    End {
+        /// Rows sent.
+        rows: u64,
+    },
+}
+
+/// Severity of a log line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LogLevel {
+    /// Information.
+    Info,
+    /// Something went wrong but the run goes on.
+    Warning,
+    /// The run stops.
+    Error,
+}
+
+impl WireMessage for TelemetryMsg {
+    const KIND: u8 = 6;
+    fn validate(&self) -> Result<(), DecodeError> {
+        match &self.item {
+            TelemetryItem::Row(r) => {
+                let ok = |v: f64| v.is_finite() && v.abs() <= 1.0e6;
+                let values = [
+                    r.t_s,
+                    r.x1_m,
+                    r.x2_m,
+                    r.v1_m_s,
+                    r.v2_m_s,
+                    r.remote_x1_m,
+                    r.remote_x2_m,
+                    r.tau1_nm,
+                    r.tau2_nm,
+                    r.ahat1,
+                    r.ahat2,
+                    r.fh1_n,
+                    r.fh2_n,
+                    r.fe1_n,
+                    r.fe2_n,
+                    r.fc1_n,
+                    r.fc2_n,
+                    r.lateness_us,
+                ];
+                if !values.iter().all(|v| ok(*v)) || r.t_s < 0.0 {
+                    return Err(DecodeError::BadValue("telemetry row"));
+                }
+            }
+            TelemetryItem::Log { t_s, text, .. } => {
+                if !(t_s.is_finite() && *t_s >= 0.0) || text.len() > MAX_LOG_TEXT_BYTES {
+                    return Err(DecodeError::BadValue("telemetry log line"));
+                }
+            }
+            TelemetryItem::End { .. } => {}
+        }
+        Ok(())
+    }
+}
+
 /// Frame `body` as a message of `kind`: header, body, checksum. [`encode`] uses it; tests use
 /// it to build frames whose checksum is right but whose body is not.
 pub fn seal(kind: u8, body: &[u8]) -> Vec<u8> {

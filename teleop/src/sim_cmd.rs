@@ -3,7 +3,8 @@
 use crate::output::{self, Provenance, SimSummary};
 use crate::trajectory;
 use anyhow::{Context, Result};
-use common::sim::{simulate, DelayModel};
+use common::metrics::metrics_from_rows;
+use common::sim::{simulate_into, DelayModel, SimOutput};
 use net::exit::BadInput;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
 use std::path::{Path, PathBuf};
@@ -90,10 +91,28 @@ pub fn simulate_to_dir(
     dir: &Path,
 ) -> Result<SimSummary> {
     let sc = &loaded.scenario;
-    let started = Instant::now();
-    let out = simulate(sc, model)?;
-    let wall_time_s = started.elapsed().as_secs_f64();
     output::prepare_dir(dir, loaded)?;
+    let started = Instant::now();
+    // `run.mcap` is written as the run goes (the rows still go to the CSV at the end).
+    let info = telemetry::RunInfo {
+        kind: "sim".into(),
+        clock: "offline".into(),
+        scenario_toml: loaded.resolved_toml.clone(),
+        scenario_sha256: loaded.sha256_hex.clone(),
+        extra: [("delay_model".to_string(), model.name().to_string())].into(),
+    };
+    let recorder = telemetry::Recorder::new(sc, &info, Some(&dir.join("run.mcap")), None)?;
+    let mut sink = telemetry::RecordingSink::new(recorder);
+    let (faults, contact) = simulate_into(sc, model, &mut sink)?;
+    let (collect, recorded) = sink.finish();
+    recorded?;
+    let out = SimOutput {
+        metrics: metrics_from_rows(sc, &collect.rows, contact),
+        rows: collect.rows,
+        channel: collect.channel,
+        faults,
+    };
+    let wall_time_s = started.elapsed().as_secs_f64();
     trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
     // The sampled model decides every sample's fate as the channel emulator does: the same
     // `channel.csv` model columns as a distributed run of the scenario.

@@ -67,6 +67,11 @@ pub struct RunArgs {
     /// channel emulator's `--relay-lead-s`).
     #[arg(long, default_value_t = net::node::DEFAULT_RELAY_LEAD_S)]
     pub relay_lead_s: f64,
+    /// Serve the run live over the Foxglove WebSocket protocol on ADDR (default
+    /// 127.0.0.1:8765): open a Foxglove WebSocket connection to it. The channel emulator
+    /// serves it, off the arms' loops.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = telemetry::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
@@ -86,7 +91,14 @@ pub fn run(args: RunArgs) -> Result<()> {
             who.files(tls).check()?;
         }
     }
+    if let Some(addr) = &args.live {
+        // Refuse an address that cannot be served before anything starts (the emulator binds
+        // it again a moment later).
+        check_live_addr(addr)?;
+        println!("  live view: open a Foxglove WebSocket connection to ws://{addr}");
+    }
     let launch = Launch {
+        live: args.live.clone(),
         start_timeout_s: args.start_timeout_s,
         sleep: args.sleep,
         port: args.port,
@@ -101,6 +113,19 @@ pub fn run(args: RunArgs) -> Result<()> {
         crate::report::render(&dir)?;
     }
     println!("  wrote {}", dir.display());
+    Ok(())
+}
+
+/// `--live ADDR` must be `IP:PORT` and free: exit 2 naming it otherwise.
+fn check_live_addr(addr: &str) -> Result<()> {
+    let parsed: std::net::SocketAddr = addr.parse().map_err(|_| {
+        net::exit::BadInput(format!(
+            "--live {addr}: not an address (expected IP:PORT, e.g. {})",
+            telemetry::live::DEFAULT_ADDR
+        ))
+    })?;
+    std::net::TcpListener::bind(parsed)
+        .map_err(|e| net::exit::BadInput(format!("--live {addr}: cannot listen there: {e}")))?;
     Ok(())
 }
 

@@ -68,6 +68,8 @@ pub struct Launch {
     pub clock: ClockMode,
     /// How long before its due instant the emulator relays a sample (real time), s.
     pub relay_lead_s: f64,
+    /// The live view's address (the channel emulator serves it), if any.
+    pub live: Option<String>,
     /// How long the survivors get to notice a dead program before they are stopped too, s:
     /// the samples it sent last are still in flight for up to the delay bound.
     pub grace_s: f64,
@@ -85,6 +87,7 @@ impl Launch {
             tls: None,
             clock: ClockMode::Real,
             relay_lead_s: net::node::DEFAULT_RELAY_LEAD_S,
+            live: None,
             grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
         }
     }
@@ -144,6 +147,13 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
                     .tls
                     .iter()
                     .flat_map(|d| [std::ffi::OsStr::new("--tls"), d.as_os_str()]),
+            )
+            .args(
+                launch
+                    .live
+                    .iter()
+                    .filter(|_| role == "channel-emulator")
+                    .flat_map(|a| ["--live", a.as_str()]),
             )
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)

@@ -1,0 +1,132 @@
+//! The recording thread: `run.mcap` and the live view, fed through a bounded queue so that the
+//! relay's threads (Zenoh's callbacks, the scheduler) never wait on a file or a client. A full
+//! queue drops the item and counts it (`channel.json` says how many).
+
+use common::channel::ChannelRecord;
+use common::Side;
+use net::arm_node::ArmRow;
+use serde::Serialize;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use telemetry::LogLevel as Level;
+use telemetry::{RecordStats, Recorder};
+
+/// Items the recording thread may hold: a few seconds of a paper run's messages.
+const QUEUE: usize = 1 << 16;
+
+/// What the relay hands to the recorder.
+pub enum Item {
+    /// An arm's logged row, with the wall-clock time it arrived (real time).
+    Row(Side, ArmRow, Option<u64>),
+    /// A log line: simulation time, level, program, text, wall-clock time.
+    Log(f64, Level, String, String, Option<u64>),
+    /// A sample's fate, with the wall-clock time it was final.
+    Channel(ChannelRecord, Option<u64>),
+    /// An arm's end marker: the rows it sent.
+    End(Side, u64),
+}
+
+/// The recorder's figures in `channel.json`.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct RecordReport {
+    /// Messages written per topic.
+    pub messages: std::collections::BTreeMap<String, u64>,
+    /// Bytes of message data.
+    pub bytes: u64,
+    /// Items dropped at a full queue.
+    pub dropped: u64,
+    /// Rows each arm said it sent (its end marker), master then slave.
+    pub rows_announced: [Option<u64>; 2],
+    /// Rows received from each arm.
+    pub rows_received: [u64; 2],
+    /// Why the log failed, if it did.
+    pub error: Option<String>,
+}
+
+/// The handle the relay's threads use.
+#[derive(Clone)]
+pub struct RecordTx {
+    tx: SyncSender<Item>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl RecordTx {
+    /// Hand `item` over, never waiting.
+    pub fn send(&self, item: Item) {
+        if let Err(TrySendError::Full(_)) = self.tx.try_send(item) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The running thread.
+pub struct RecordThread {
+    handle: JoinHandle<RecordReport>,
+    dropped: Arc<AtomicU64>,
+}
+
+/// Start the recording thread around `recorder`.
+pub fn start(recorder: Recorder) -> (RecordTx, RecordThread) {
+    let (tx, rx) = sync_channel(QUEUE);
+    let dropped = Arc::new(AtomicU64::new(0));
+    let handle = std::thread::Builder::new()
+        .name("record".into())
+        .spawn(move || run(recorder, rx))
+        .expect("starting the recording thread");
+    (
+        RecordTx {
+            tx,
+            dropped: dropped.clone(),
+        },
+        RecordThread { handle, dropped },
+    )
+}
+
+impl RecordThread {
+    /// Wait for the thread (all senders must be gone) and take its report.
+    pub fn join(self) -> RecordReport {
+        let mut r = self.handle.join().unwrap_or_else(|_| RecordReport {
+            error: Some("the recording thread panicked".into()),
+            ..Default::default()
+        });
+        r.dropped = self.dropped.load(Ordering::Relaxed);
+        r
+    }
+}
+
+fn run(mut recorder: Recorder, rx: Receiver<Item>) -> RecordReport {
+    let mut report = RecordReport::default();
+    for item in rx {
+        if report.error.is_some() {
+            continue;
+        }
+        let result = match item {
+            Item::Row(side, row, wall) => {
+                report.rows_received[side as usize] += 1;
+                recorder.side_row(side, &row.side_row(), wall)
+            }
+            Item::Log(t_s, level, name, text, wall) => recorder.log(t_s, level, &name, &text, wall),
+            Item::Channel(r, wall) => recorder.channel(&r, wall),
+            Item::End(side, rows) => {
+                report.rows_announced[side as usize] = Some(rows);
+                Ok(())
+            }
+        };
+        if let Err(e) = result {
+            tracing::warn!("run.mcap: {e}; recording stops");
+            report.error = Some(e.to_string());
+        }
+    }
+    let stats: RecordStats = match recorder.finish() {
+        Ok(s) => s,
+        Err(e) => {
+            report.error.get_or_insert(e.to_string());
+            RecordStats::default()
+        }
+    };
+    report.messages = stats.messages;
+    report.bytes = stats.bytes;
+    report
+}

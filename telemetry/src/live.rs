@@ -1,0 +1,116 @@
+//! The Foxglove live view: the SDK's WebSocket server on a tokio runtime of one worker thread
+//! of its own. Logging to it never waits: the SDK queues each client's messages in a bounded
+//! queue and drops what a slow client cannot take.
+
+use crate::mcap_log::SchemaDef;
+use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+/// Default address of the live view.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
+/// Why the live view did not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// Not `host:port`.
+    #[error("--live {addr}: not an address (expected IP:PORT, e.g. {DEFAULT_ADDR})")]
+    Address {
+        /// What was given.
+        addr: String,
+    },
+    /// The address cannot be bound.
+    #[error("--live {addr}: cannot listen there: {reason}")]
+    Bind {
+        /// The address.
+        addr: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A running live view.
+pub struct Live {
+    context: Arc<Context>,
+    server: Option<foxglove::WebSocketServerHandle>,
+    runtime: Option<tokio::runtime::Runtime>,
+    addr: SocketAddr,
+}
+
+impl Live {
+    /// Serve on `addr` (`IP:PORT`; port 0: any free one).
+    pub fn start(addr: &str) -> Result<Live, LiveError> {
+        let parsed: SocketAddr = addr.parse().map_err(|_| LiveError::Address {
+            addr: addr.to_string(),
+        })?;
+        let bind = |reason: String| LiveError::Bind {
+            addr: addr.to_string(),
+            reason,
+        };
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("live-view")
+            .enable_all()
+            .build()
+            .map_err(|e| bind(e.to_string()))?;
+        let context = Context::new();
+        let server = WebSocketServer::new()
+            .name(format!("teleop {}", env!("CARGO_PKG_VERSION")))
+            .bind(parsed.ip().to_string(), parsed.port())
+            .context(&context)
+            .tokio_runtime(runtime.handle())
+            .start_blocking()
+            .map_err(|e| bind(e.to_string()))?;
+        let addr = SocketAddr::new(parsed.ip(), server.port());
+        Ok(Live {
+            context,
+            server: Some(server),
+            runtime: Some(runtime),
+            addr,
+        })
+    }
+
+    /// Where it listens (with the port actually bound).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// A channel on `topic`.
+    pub fn channel(
+        &self,
+        topic: &str,
+        schema: &SchemaDef,
+        message_encoding: &str,
+    ) -> Option<Arc<RawChannel>> {
+        ChannelBuilder::new(topic)
+            .context(&self.context)
+            .message_encoding(message_encoding)
+            .schema(Schema::new(
+                schema.name.clone(),
+                schema.encoding.clone(),
+                schema.data.clone(),
+            ))
+            .build_raw()
+            .map_err(|e| tracing::warn!("live view: channel {topic}: {e}"))
+            .ok()
+    }
+
+    /// Send one message to whoever is subscribed (never waits).
+    pub fn log(channel: &RawChannel, log_ns: u64, data: &[u8]) {
+        channel.log_with_meta(data, PartialMetadata::with_log_time(log_ns));
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        if let Some(server) = self.server.take() {
+            let shutdown = server.stop();
+            if let Some(rt) = &self.runtime {
+                rt.block_on(shutdown.wait());
+            }
+        }
+        if let Some(rt) = self.runtime.take() {
+            rt.shutdown_timeout(std::time::Duration::from_secs(1));
+        }
+    }
+}

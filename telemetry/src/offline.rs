@@ -1,0 +1,71 @@
+//! The offline simulator's sink: keeps the rows (for the CSV and the metrics) and records each
+//! as it is produced.
+
+use crate::mcap_log::McapError;
+use crate::recorder::Recorder;
+use common::channel::ChannelRecord;
+use common::sim::{Collect, Sink, TrajectoryRow};
+use common::tick::SideRow;
+use common::Side;
+
+/// A [`Collect`] that also records every row, side row and channel record.
+pub struct RecordingSink {
+    /// What the run produced.
+    pub collect: Collect,
+    recorder: Recorder,
+    sides_seen: bool,
+    error: Option<McapError>,
+}
+
+impl RecordingSink {
+    /// Record into `recorder`.
+    pub fn new(recorder: Recorder) -> RecordingSink {
+        RecordingSink {
+            collect: Collect::default(),
+            recorder,
+            sides_seen: false,
+            error: None,
+        }
+    }
+
+    fn keep(&mut self, r: Result<(), McapError>) {
+        if let (Err(e), None) = (r, &self.error) {
+            self.error = Some(e);
+        }
+    }
+
+    /// The rows, and the recorder's end: the first write error, if any, or the statistics.
+    pub fn finish(self) -> (Collect, Result<crate::RecordStats, McapError>) {
+        let result = match self.error {
+            Some(e) => Err(e),
+            None => self.recorder.finish(),
+        };
+        (self.collect, result)
+    }
+}
+
+impl Sink for RecordingSink {
+    fn row(&mut self, row: &TrajectoryRow) {
+        self.collect.row(row);
+        if !self.sides_seen && self.error.is_none() {
+            let r = self.recorder.trajectory_row(row);
+            self.keep(r);
+        }
+    }
+    fn channel(&mut self, record: ChannelRecord) {
+        if self.error.is_none() {
+            let r = self.recorder.channel(&record, None);
+            self.keep(r);
+        }
+        self.collect.channel(record);
+    }
+    fn sides(&mut self, master: &SideRow, slave: &SideRow) {
+        self.sides_seen = true;
+        if self.error.is_none() {
+            let r = self.recorder.side_row(Side::Master, master, None);
+            self.keep(r);
+            let r = self.recorder.side_row(Side::Slave, slave, None);
+            self.keep(r);
+        }
+    }
+}

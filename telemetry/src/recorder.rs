@@ -1,0 +1,392 @@
+//! The one entry point: a run's messages to its MCAP log and, when there is one, to the live
+//! view. Called by the offline simulator's sink and by the channel emulator's recording thread.
+
+use crate::live::Live;
+use crate::mcap_log::{McapError, McapLog, SchemaDef};
+use crate::messages::{json_schema, ArmState, ChannelSample, Tracking};
+use crate::scene;
+use crate::sim_ns;
+use common::arm::Kinematics;
+use common::channel::ChannelRecord;
+use common::environment::Wall;
+use common::scenario::Scenario;
+use common::sim::TrajectoryRow;
+use common::tick::SideRow;
+use common::Side;
+use foxglove::schemas::{log::Level, Log, SceneUpdate, Timestamp};
+use foxglove::{Encode, RawChannel};
+use serde::Serialize;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+use std::sync::Arc;
+
+/// Rows of one arm waiting for the other arm's row of the same step, at most (beyond this
+/// the oldest is dropped: the arms are never that far apart, lockstep's lookahead included).
+const PENDING_ROWS: usize = 4096;
+
+/// The topics, in the order their channels are declared.
+pub const TOPICS: [&str; 8] = [
+    "/master/state",
+    "/slave/state",
+    "/tracking",
+    "/scene",
+    "/channel/master_to_slave",
+    "/channel/slave_to_master",
+    "/log",
+    "/link",
+];
+
+/// What the run is, for the log's metadata.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// `sim` or `run`.
+    pub kind: String,
+    /// The clock (`offline`, `real`, `lockstep`).
+    pub clock: String,
+    /// The resolved scenario, TOML.
+    pub scenario_toml: String,
+    /// Its SHA-256, hex.
+    pub scenario_sha256: String,
+    /// More metadata entries (delay model, session).
+    pub extra: BTreeMap<String, String>,
+}
+
+/// Messages written, per topic.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RecordStats {
+    /// Messages per topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Bytes of message data written.
+    pub bytes: u64,
+}
+
+struct Topic {
+    mcap: Option<u16>,
+    live: Option<Arc<RawChannel>>,
+}
+
+/// A link change of one arm, on `/link`.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct LinkEvent {
+    /// Simulation time, s.
+    pub t_s: f64,
+    /// `master` or `slave`: whose input.
+    pub side: &'static str,
+    /// `waiting`, `up` or `lost`.
+    pub link: &'static str,
+}
+
+/// Writes a run's messages.
+pub struct Recorder {
+    mcap: Option<McapLog>,
+    live: Option<Live>,
+    topics: BTreeMap<&'static str, Topic>,
+    kinematics: (Kinematics, Kinematics),
+    walls: Vec<Wall>,
+    scenario: Scenario,
+    pending: [VecDeque<SideRow>; 2],
+    last_link: [Option<&'static str>; 2],
+    stats: RecordStats,
+    buf: Vec<u8>,
+}
+
+fn schemas() -> BTreeMap<&'static str, (SchemaDef, String)> {
+    let json = |name: &str, data: Vec<u8>| {
+        (
+            SchemaDef {
+                name: name.into(),
+                encoding: "jsonschema".into(),
+                data,
+            },
+            "json".to_string(),
+        )
+    };
+    let proto = |s: Option<foxglove::Schema>, enc: String| {
+        let s = s.expect("foxglove's schemas carry their descriptor");
+        (
+            SchemaDef {
+                name: s.name,
+                encoding: s.encoding,
+                data: s.data.into_owned(),
+            },
+            enc,
+        )
+    };
+    let arm = json("teleop.ArmState", json_schema::<ArmState>());
+    let sample = json("teleop.ChannelSample", json_schema::<ChannelSample>());
+    BTreeMap::from([
+        ("/master/state", arm.clone()),
+        ("/slave/state", arm),
+        (
+            "/tracking",
+            json("teleop.Tracking", json_schema::<Tracking>()),
+        ),
+        (
+            "/scene",
+            proto(
+                SceneUpdate::get_schema(),
+                SceneUpdate::get_message_encoding(),
+            ),
+        ),
+        ("/channel/master_to_slave", sample.clone()),
+        ("/channel/slave_to_master", sample),
+        (
+            "/log",
+            proto(Log::get_schema(), Log::get_message_encoding()),
+        ),
+        (
+            "/link",
+            json("teleop.LinkEvent", json_schema::<LinkEvent>()),
+        ),
+    ])
+}
+
+impl Recorder {
+    /// A recorder writing `mcap_path` (if any) and serving `live` (if any).
+    pub fn new(
+        sc: &Scenario,
+        info: &RunInfo,
+        mcap_path: Option<&Path>,
+        live: Option<Live>,
+    ) -> Result<Recorder, McapError> {
+        let mut mcap = match mcap_path {
+            Some(p) => Some(McapLog::create(p)?),
+            None => None,
+        };
+        let mut topics = BTreeMap::new();
+        let defs = schemas();
+        for name in TOPICS {
+            let (schema, encoding) = &defs[name];
+            let mcap_id = match &mut mcap {
+                Some(m) => Some(m.channel(name, schema, encoding)?),
+                None => None,
+            };
+            let live_ch = live
+                .as_ref()
+                .and_then(|l| l.channel(name, schema, encoding));
+            topics.insert(
+                name,
+                Topic {
+                    mcap: mcap_id,
+                    live: live_ch,
+                },
+            );
+        }
+        if let Some(m) = &mut mcap {
+            let mut meta = BTreeMap::from([
+                ("scenario".to_string(), sc.name.clone()),
+                ("scenario_sha256".to_string(), info.scenario_sha256.clone()),
+                ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ("clock".to_string(), info.clock.clone()),
+                ("kind".to_string(), info.kind.clone()),
+                ("dt_s".to_string(), format!("{}", sc.dt_s)),
+                ("duration_s".to_string(), format!("{}", sc.duration_s)),
+            ]);
+            meta.extend(info.extra.clone());
+            m.metadata("run", meta)?;
+            m.attach(
+                "scenario.toml",
+                "application/toml",
+                info.scenario_toml.as_bytes(),
+            )?;
+        }
+        Ok(Recorder {
+            mcap,
+            live,
+            topics,
+            kinematics: (
+                sc.master.controller.kinematics,
+                sc.slave.controller.kinematics,
+            ),
+            walls: sc.environment.walls().to_vec(),
+            scenario: sc.clone(),
+            pending: [VecDeque::new(), VecDeque::new()],
+            last_link: [None, None],
+            stats: RecordStats::default(),
+            buf: Vec::with_capacity(4096),
+        })
+    }
+
+    /// The live view's address, if there is one.
+    pub fn live_addr(&self) -> Option<std::net::SocketAddr> {
+        self.live.as_ref().map(|l| l.addr())
+    }
+
+    fn emit(&mut self, topic: &'static str, log_ns: u64, publish_ns: u64) -> Result<(), McapError> {
+        let t = &self.topics[topic];
+        if let Some(id) = t.mcap {
+            if let Some(m) = &mut self.mcap {
+                m.write(id, log_ns, publish_ns, &self.buf)?;
+            }
+        }
+        if let Some(ch) = &t.live {
+            Live::log(ch, log_ns, &self.buf);
+        }
+        *self.stats.messages.entry(topic.to_string()).or_insert(0) += 1;
+        self.stats.bytes += self.buf.len() as u64;
+        Ok(())
+    }
+
+    fn json<T: Serialize>(
+        &mut self,
+        topic: &'static str,
+        msg: &T,
+        log_ns: u64,
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg).expect("our messages serialize");
+        self.emit(topic, log_ns, publish_ns.unwrap_or(log_ns))
+    }
+
+    /// One arm's logged row (offline sampled model, distributed runs). When the other arm's
+    /// row of the same step is in too, the pair's tracking and scene follow.
+    pub fn side_row(
+        &mut self,
+        side: Side,
+        row: &SideRow,
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        let log_ns = sim_ns(row.t_s);
+        let state = ArmState::of_side_row(row);
+        let topic = match side {
+            Side::Master => "/master/state",
+            Side::Slave => "/slave/state",
+        };
+        self.json(topic, &state, log_ns, publish_ns)?;
+        let k = side as usize;
+        if self.last_link[k] != Some(state.link) {
+            self.last_link[k] = Some(state.link);
+            let ev = LinkEvent {
+                t_s: row.t_s,
+                side: side.name(),
+                link: state.link,
+            };
+            self.json("/link", &ev, log_ns, publish_ns)?;
+        }
+        // Pair it with the other arm's row of the same step.
+        let other = 1 - k;
+        while let Some(front) = self.pending[other].front() {
+            if front.step < row.step {
+                self.pending[other].pop_front();
+            } else {
+                break;
+            }
+        }
+        match self.pending[other].front() {
+            Some(front) if front.step == row.step => {
+                let o = self.pending[other].pop_front().expect("front exists");
+                let (m, s) = match side {
+                    Side::Master => (*row, o),
+                    Side::Slave => (o, *row),
+                };
+                let tr = TrajectoryRow::from_sides(&self.scenario, &m, &s);
+                self.pair(
+                    &tr,
+                    &ArmState::of_side_row(&m),
+                    &ArmState::of_side_row(&s),
+                    publish_ns,
+                )?;
+            }
+            _ => {
+                if self.pending[k].len() >= PENDING_ROWS {
+                    self.pending[k].pop_front();
+                }
+                self.pending[k].push_back(*row);
+            }
+        }
+        Ok(())
+    }
+
+    /// A trajectory row with no side rows behind it (the continuous-delay model).
+    pub fn trajectory_row(&mut self, row: &TrajectoryRow) -> Result<(), McapError> {
+        let log_ns = sim_ns(row.t_s);
+        let (m, s) = (
+            ArmState::of_trajectory(row, Side::Master),
+            ArmState::of_trajectory(row, Side::Slave),
+        );
+        self.json("/master/state", &m, log_ns, None)?;
+        self.json("/slave/state", &s, log_ns, None)?;
+        self.pair(row, &m, &s, None)
+    }
+
+    fn pair(
+        &mut self,
+        row: &TrajectoryRow,
+        m: &ArmState,
+        s: &ArmState,
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        let log_ns = sim_ns(row.t_s);
+        self.json("/tracking", &Tracking::of(row), log_ns, publish_ns)?;
+        let update = scene::scene(
+            log_ns,
+            (&self.kinematics.0, &self.kinematics.1),
+            m,
+            s,
+            &self.walls,
+        );
+        self.buf.clear();
+        update.encode(&mut self.buf).expect("a scene encodes");
+        self.emit("/scene", log_ns, publish_ns.unwrap_or(log_ns))
+    }
+
+    /// One sample's fate.
+    pub fn channel(
+        &mut self,
+        record: &ChannelRecord,
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        let topic = if record.direction == "master_to_slave" {
+            "/channel/master_to_slave"
+        } else {
+            "/channel/slave_to_master"
+        };
+        self.json(
+            topic,
+            &ChannelSample::of(record),
+            sim_ns(record.t_send_s),
+            publish_ns,
+        )
+    }
+
+    /// A log line of program `name` at simulation time `t_s`.
+    pub fn log(
+        &mut self,
+        t_s: f64,
+        level: Level,
+        name: &str,
+        text: &str,
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        let log_ns = sim_ns(t_s);
+        let msg = Log {
+            timestamp: Some(Timestamp::new(
+                (log_ns / 1_000_000_000) as u32,
+                (log_ns % 1_000_000_000) as u32,
+            )),
+            level: level as i32,
+            message: text.to_string(),
+            name: name.to_string(),
+            file: String::new(),
+            line: 0,
+        };
+        self.buf.clear();
+        msg.encode(&mut self.buf).expect("a log line encodes");
+        self.emit("/log", log_ns, publish_ns.unwrap_or(log_ns))
+    }
+
+    /// Messages written so far.
+    pub fn stats(&self) -> &RecordStats {
+        &self.stats
+    }
+
+    /// Close the log (summary and footer) and stop the live view.
+    pub fn finish(mut self) -> Result<RecordStats, McapError> {
+        if let Some(m) = self.mcap.take() {
+            m.finish()?;
+        }
+        drop(self.live.take());
+        Ok(self.stats)
+    }
+}
