@@ -87,7 +87,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
             live,
         )
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-        Some(record::start(recorder))
+        Some(record::start(recorder, !lockstep))
     };
     let record_tx = recording.as_ref().map(|(tx, _)| tx.clone());
     let wall = |clock: &SystemClock| (!lockstep).then(|| clock.now_unix_ns());

@@ -50,9 +50,22 @@ pub struct RecordReport {
 pub struct RecordTx {
     tx: SyncSender<Item>,
     dropped: Arc<AtomicU64>,
+    real_time: bool,
 }
 
 impl RecordTx {
+    /// The publish time of a record made final now: wall-clock time in real time, none
+    /// (the log time) in lockstep.
+    pub fn publish_ns(&self, published_unix_ns: Option<u64>) -> Option<u64> {
+        self.real_time.then(|| {
+            published_unix_ns.unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_nanos() as u64)
+            })
+        })
+    }
+
     /// Hand `item` over, never waiting.
     pub fn send(&self, item: Item) {
         if let Err(TrySendError::Full(_)) = self.tx.try_send(item) {
@@ -68,7 +81,7 @@ pub struct RecordThread {
 }
 
 /// Start the recording thread around `recorder`.
-pub fn start(recorder: Recorder) -> (RecordTx, RecordThread) {
+pub fn start(recorder: Recorder, real_time: bool) -> (RecordTx, RecordThread) {
     let (tx, rx) = sync_channel(QUEUE);
     let dropped = Arc::new(AtomicU64::new(0));
     let handle = std::thread::Builder::new()
@@ -79,6 +92,7 @@ pub fn start(recorder: Recorder) -> (RecordTx, RecordThread) {
         RecordTx {
             tx,
             dropped: dropped.clone(),
+            real_time,
         },
         RecordThread { handle, dropped },
     )

@@ -159,7 +159,10 @@ impl ChannelLog {
             tracing::warn!("channel-emulator: {e:#}");
         }
         if let Some(tx) = &self.recorder {
-            tx.send(crate::record::Item::Channel(r.clone(), r.published_unix_ns));
+            tx.send(crate::record::Item::Channel(
+                r.clone(),
+                tx.publish_ns(r.published_unix_ns),
+            ));
         }
     }
 

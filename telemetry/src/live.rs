@@ -103,14 +103,13 @@ impl Live {
 
 impl Drop for Live {
     fn drop(&mut self) {
+        // Stop without waiting for the clients: one that stopped reading would hold its task
+        // (and us) forever. The runtime then gives what is left a moment and drops it.
         if let Some(server) = self.server.take() {
-            let shutdown = server.stop();
-            if let Some(rt) = &self.runtime {
-                rt.block_on(shutdown.wait());
-            }
+            server.stop().detach_all();
         }
         if let Some(rt) = self.runtime.take() {
-            rt.shutdown_timeout(std::time::Duration::from_secs(1));
+            rt.shutdown_timeout(std::time::Duration::from_millis(500));
         }
     }
 }

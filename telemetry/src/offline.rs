@@ -34,6 +34,14 @@ impl RecordingSink {
         }
     }
 
+    /// A log line of `teleop sim` at simulation time `t_s`.
+    pub fn log(&mut self, t_s: f64, level: crate::LogLevel, text: &str) {
+        if self.error.is_none() {
+            let r = self.recorder.log(t_s, level, "teleop sim", text, None);
+            self.keep(r);
+        }
+    }
+
     /// The rows, and the recorder's end: the first write error, if any, or the statistics.
     pub fn finish(self) -> (Collect, Result<crate::RecordStats, McapError>) {
         let result = match self.error {

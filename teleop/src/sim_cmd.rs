@@ -103,6 +103,19 @@ pub fn simulate_to_dir(
     };
     let recorder = telemetry::Recorder::new(sc, &info, Some(&dir.join("run.mcap")), None)?;
     let mut sink = telemetry::RecordingSink::new(recorder);
+    sink.log(
+        0.0,
+        telemetry::LogLevel::Info,
+        &format!(
+            "{}: {} s in {} steps of {} s, {} delays, slave gravity {}",
+            sc.name,
+            sc.duration_s,
+            sc.steps,
+            sc.dt_s,
+            model.name(),
+            sc.slave.gravity_mode.name()
+        ),
+    );
     let (faults, contact) = simulate_into(sc, model, &mut sink)?;
     let (collect, recorded) = sink.finish();
     recorded?;
