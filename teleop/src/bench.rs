@@ -67,7 +67,17 @@ pub enum Which {
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
     },
-    /// All three, then write the report.
+    /// Tick lateness with and without the live view and a connected client (each case is a
+    /// `teleop run`).
+    Live {
+        /// Length of each run, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Runs per case (the cases alternate).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+    /// All of them, then write the report.
     All {
         /// Where to write the report.
         #[arg(long, default_value = "BENCHMARKS.md")]
@@ -86,6 +96,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Which::Lockstep { runs } => {
             println!("{}", bench_lockstep(runs)?);
         }
+        Which::Live { seconds, runs } => {
+            println!("{}", bench_live(seconds, runs)?);
+        }
         Which::Channel { streams, seconds } => {
             let counts = parse_counts(&streams)?;
             println!("{}", bench_channel(&counts, seconds)?);
@@ -98,6 +111,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             md += &bench_sim(50)?;
             md += &bench_loop(10.0)?;
             md += &bench_lockstep(5)?;
+            md += &bench_live(10.0, 3)?;
             md += &bench_channel(&[2, 10, 50, 100], 5.0)?;
             md += ANALYSIS;
             std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
@@ -174,6 +188,37 @@ fn bench_sim(runs: usize) -> Result<String> {
             md,
             "| paper run, {} delays ({runs} runs) | {} | {:.0} |",
             model.name(),
+            ms(&t),
+            sc.duration_s / (t.p50 * 1e-3)
+        );
+    }
+    // What `run.mcap` costs: the same runs through the recording sink, to a file.
+    for model in [DelayModel::Continuous, DelayModel::Sampled] {
+        let path = std::env::temp_dir().join(format!("teleop-bench-{}.mcap", std::process::id()));
+        let info = telemetry::RunInfo {
+            kind: "sim".into(),
+            clock: "offline".into(),
+            scenario_toml: String::new(),
+            scenario_sha256: String::new(),
+            extra: Default::default(),
+        };
+        let record = || -> Result<()> {
+            let rec = telemetry::Recorder::new(&sc, &info, Some(&path), None)?;
+            let mut sink = telemetry::RecordingSink::new(rec);
+            common::sim::simulate_into(&sc, model, &mut sink)?;
+            sink.finish().1?;
+            Ok(())
+        };
+        record()?;
+        let t = time_ms(runs.min(20), || record().expect("recording"));
+        let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        let _ = std::fs::remove_file(&path);
+        let _ = writeln!(
+            md,
+            "| paper run, {} delays, with `run.mcap` ({} runs; {:.2} MB) | {} | {:.0} |",
+            model.name(),
+            runs.min(20),
+            bytes as f64 / 1e6,
             ms(&t),
             sc.duration_s / (t.p50 * 1e-3)
         );
@@ -395,6 +440,144 @@ fn med_range(v: &mut [f64]) -> (f64, f64, f64) {
     (v[v.len() / 2], v[0], v[v.len() - 1])
 }
 
+/// Tick lateness of the paper run without the live view, with it and no client, and with a
+/// client subscribed to every topic and reading; the cases alternate, `runs` of each.
+fn bench_live(seconds: f64, runs: usize) -> Result<String> {
+    let mut md = String::from("## 5. Live view: what a connected client costs the arms\n\n");
+    let _ = writeln!(md, "Goal: the live view costs the arms' loops nothing. The paper scenario, {seconds} s in real time, {runs} runs per case, the cases alternating; the client is a WebSocket client in this process subscribed to all eight topics (about 2 200 messages/s) and reading. Per case: the median over runs of each figure (the worse arm of each run), and how many runs equalled their offline twin bit for bit.\n");
+    let _ = writeln!(md, "| case | tick lateness p50 / p99 / max (us) | late ticks (> 100 us) | emulator error p99 (us) | messages to the client | runs equal to offline |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={seconds:?}")])?;
+    let loaded = LoadedScenario::new(sc, "bench".into());
+    let cases = [
+        "no live view",
+        "live view, no client",
+        "live view, a client reading everything",
+    ];
+    // Per case and run: lateness p50, p99, max (us), late ticks, emulator error p99 (us),
+    // equal to the offline twin, messages the client received.
+    struct Figures {
+        lateness_us: [f64; 3],
+        late_ticks: f64,
+        error_p99_us: f64,
+        identical: bool,
+        messages: f64,
+    }
+    let mut results: Vec<Vec<Figures>> = (0..cases.len()).map(|_| Vec::new()).collect();
+    for _ in 0..runs {
+        for (c, _) in cases.iter().enumerate() {
+            let dir =
+                std::env::temp_dir().join(format!("teleop-bench-live-{}-{c}", std::process::id()));
+            let port = net::session::free_loopback_port(false)?;
+            let addr = format!("127.0.0.1:{port}");
+            let launch = run::Launch {
+                live: (c > 0).then(|| addr.clone()),
+                ..run::Launch::new(&loaded.scenario, run::fresh_session())
+            };
+            let received = Arc::new(std::sync::atomic::AtomicU64::new(0));
+            let client = (c == 2).then(|| {
+                let received = received.clone();
+                let addr = addr.clone();
+                std::thread::spawn(move || live_client(&addr, &received))
+            });
+            let s = run::run_to_dir(&loaded, &dir, &launch)?;
+            if let Some(h) = client {
+                let _ = h.join();
+            }
+            let (m, sl) = (&s.timing.master, &s.timing.slave);
+            let f =
+                |a: Option<f64>, b: Option<f64>| a.unwrap_or(f64::NAN).max(b.unwrap_or(f64::NAN));
+            results[c].push(Figures {
+                lateness_us: [
+                    f(m.lateness_p50_us, sl.lateness_p50_us),
+                    f(m.lateness_p99_us, sl.lateness_p99_us),
+                    f(m.lateness_max_us, sl.lateness_max_us),
+                ],
+                late_ticks: (m.late_ticks.unwrap_or(0) + sl.late_ticks.unwrap_or(0)) as f64,
+                error_p99_us: f(
+                    s.channel.master_to_slave.error_p99_us,
+                    s.channel.slave_to_master.error_p99_us,
+                ),
+                identical: s.offline_comparison.identical,
+                messages: received.load(std::sync::atomic::Ordering::Relaxed) as f64,
+            });
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+    for (c, name) in cases.iter().enumerate() {
+        let med = |g: &dyn Fn(&Figures) -> f64| {
+            let mut v: Vec<f64> = results[c].iter().map(g).collect();
+            spread(&mut v).p50
+        };
+        let _ = writeln!(
+            md,
+            "| {name} | {:.1} / {:.0} / {:.0} | {:.0} | {:.0} | {} | {} of {} |",
+            med(&|r| r.lateness_us[0]),
+            med(&|r| r.lateness_us[1]),
+            med(&|r| r.lateness_us[2]),
+            med(&|r| r.late_ticks),
+            med(&|r| r.error_p99_us),
+            if c == 2 {
+                format!("{:.0}", med(&|r| r.messages))
+            } else {
+                "-".into()
+            },
+            results[c].iter().filter(|r| r.identical).count(),
+            results[c].len()
+        );
+    }
+    let _ = writeln!(md, "\nCommand: `teleop bench live`. The tails are the VM's stalls (see section 2); compare the rows with each other, not with another day's.\n");
+    Ok(md)
+}
+
+/// A Foxglove WebSocket client that subscribes to every advertised channel and reads until
+/// the server goes away, counting message data.
+fn live_client(addr: &str, received: &std::sync::atomic::AtomicU64) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let stream = loop {
+        match std::net::TcpStream::connect(addr) {
+            Ok(s) => break s,
+            Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            Err(_) => return,
+        }
+    };
+    let Ok(uri) = format!("ws://{addr}/").parse() else {
+        return;
+    };
+    let req = tungstenite::ClientRequestBuilder::new(uri).with_sub_protocol("foxglove.sdk.v1");
+    let Ok((mut ws, _)) = tungstenite::client(req, stream) else {
+        return;
+    };
+    let mut next_id = 1u32;
+    while let Ok(m) = ws.read() {
+        match m {
+            tungstenite::Message::Text(t) => {
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) else {
+                    continue;
+                };
+                if v["op"] == "advertise" {
+                    let subs: Vec<_> = v["channels"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|c| {
+                            next_id += 1;
+                            serde_json::json!({"id": next_id, "channelId": c["id"]})
+                        })
+                        .collect();
+                    let msg = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                    let _ = ws.send(tungstenite::Message::text(msg.to_string()));
+                }
+            }
+            tungstenite::Message::Binary(_) => {
+                received.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            tungstenite::Message::Close(_) => break,
+            _ => {}
+        }
+    }
+}
+
 /// One load case: `n` synthetic 1 kHz streams through a channel-emulator child process.
 struct LoadResult {
     /// The emulator kept up and finished normally.
@@ -433,6 +616,8 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
             &endpoint,
             "--start-timeout-s",
             "20",
+            // The synthetic streams are not a run: no run.mcap.
+            "--no-record",
         ])
         .arg("--scenario")
         .arg(dir.join("scenario.toml"))

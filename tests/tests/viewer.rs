@@ -558,3 +558,75 @@ fn a_live_address_that_cannot_be_served_is_bad_input() {
         assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("--live {addr}")));
     }
 }
+
+/// `docs/foxglove-layout.json` only names topics and fields the logs have: every plotted path
+/// resolves to a number in a recorded message, and the 3D and log panels read our topics.
+#[test]
+fn the_foxglove_layout_names_only_what_the_logs_hold() {
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tests::workspace().join("docs/foxglove-layout.json")).unwrap(),
+    )
+    .expect("the layout is JSON");
+    let dir = scratch("viewer-layout");
+    assert_success(&teleop(&[
+        "sim",
+        "--no-plots",
+        "--delay-model",
+        "sampled",
+        "--set",
+        "run.duration_s=2.0",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    let log = McapFile::read(&dir.join("run.mcap"));
+    let configs = layout["configById"].as_object().unwrap();
+    let mut plotted = 0;
+    for (id, cfg) in configs {
+        for p in cfg["paths"].as_array().into_iter().flatten() {
+            // `/topic.field` or `/topic.field[i]`.
+            let value = p["value"].as_str().unwrap();
+            let (topic, rest) = value.split_once('.').unwrap();
+            assert!(TOPICS.contains(&topic), "{id}: {topic} is not a topic");
+            let (field, index) = match rest.split_once('[') {
+                Some((f, i)) => (f, Some(i.trim_end_matches(']').parse::<usize>().unwrap())),
+                None => (rest, None),
+            };
+            let m = log
+                .of(topic)
+                .into_iter()
+                .find(|m| {
+                    let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                    !v[field].is_null()
+                })
+                .unwrap_or_else(|| panic!("{id}: no message on {topic} has {field}"));
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let x = match index {
+                Some(i) => &v[field][i],
+                None => &v[field],
+            };
+            assert!(x.is_number(), "{id}: {value} is {x} in {v}");
+            plotted += 1;
+        }
+    }
+    assert!(plotted >= 8, "only {plotted} plotted paths");
+    assert_eq!(configs["3D!arms"]["followTf"], "world");
+    assert_eq!(configs["3D!arms"]["topics"]["/scene"]["visible"], true);
+    assert_eq!(configs["Log!log"]["topicToRender"], "/log");
+    // Every panel of the layout tree is configured.
+    fn leaves(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            serde_json::Value::Object(o) => {
+                leaves(&o["first"], out);
+                leaves(&o["second"], out);
+            }
+            _ => panic!("bad layout node {v}"),
+        }
+    }
+    let mut ids = Vec::new();
+    leaves(&layout["layout"], &mut ids);
+    assert_eq!(ids.len(), configs.len());
+    for id in ids {
+        assert!(configs.contains_key(&id), "{id} has no configuration");
+    }
+}
