@@ -136,8 +136,16 @@ fn assert_wrote_everything(dir: &Path) {
         "master.csv",
         "slave.csv",
         "plots/positions.png",
+        "run.mcap",
     ] {
         assert!(dir.join(f).exists(), "compose run did not write {f}");
+    }
+    // The emulator recorded every row each arm logged (the viewer tests decode the file).
+    let rec = &json(&dir.join("channel.json"))["recording"];
+    assert_eq!(rec["dropped"], 0, "{rec}");
+    for (side, topic) in [("master", "/master/state"), ("slave", "/slave/state")] {
+        let rows = csv_numbers(&dir.join(format!("{side}.csv"))).1.len() as u64;
+        assert_eq!(rec["messages"][topic].as_u64(), Some(rows), "{side}: {rec}");
     }
 }
 
