@@ -106,13 +106,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Which::All { write } => {
             let mut md = String::new();
             let _ = writeln!(md, "# Benchmarks\n");
-            let _ = writeln!(md, "Refreshed by `cargo run --release -p teleop -- bench all` (about 3 minutes). Each section also runs alone (`teleop bench sim`, `loop`, `channel`). Figures are medians over repetitions with their spread as [min, max]; nothing here is a timed test.\n");
+            let _ = writeln!(md, "Refreshed by `cargo run --release -p teleop -- bench all` (about 5 minutes). Each section also runs alone (`teleop bench sim`, `loop`, `lockstep`, `channel`, `live`). Figures are medians over repetitions with their spread as [min, max]; nothing here is a timed test.\n");
             let _ = writeln!(md, "Machine: {}\n", machine());
             md += &bench_sim(50)?;
             md += &bench_loop(10.0)?;
             md += &bench_lockstep(5)?;
-            md += &bench_live(10.0, 3)?;
             md += &bench_channel(&[2, 10, 50, 100], 5.0)?;
+            md += &bench_live(10.0, 3)?;
             md += ANALYSIS;
             std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
             println!("{md}\nwrote {}", write.display());
@@ -444,7 +444,7 @@ fn med_range(v: &mut [f64]) -> (f64, f64, f64) {
 /// client subscribed to every topic and reading; the cases alternate, `runs` of each.
 fn bench_live(seconds: f64, runs: usize) -> Result<String> {
     let mut md = String::from("## 5. Live view: what a connected client costs the arms\n\n");
-    let _ = writeln!(md, "Goal: the live view costs the arms' loops nothing. The paper scenario, {seconds} s in real time, {runs} runs per case, the cases alternating; the client is a WebSocket client in this process subscribed to all eight topics (about 2 200 messages/s) and reading. Per case: the median over runs of each figure (the worse arm of each run), and how many runs equalled their offline twin bit for bit.\n");
+    let _ = writeln!(md, "Goal: the live view costs the arms' loops nothing. The paper scenario, {seconds} s in real time, {runs} runs per case, the cases alternating; the client is a WebSocket client in this process subscribed to all eight topics and reading, in the benchmark's own process (so on the same two cores as the run). Per case: the median over runs of each figure (the worse arm of each run), and how many runs equalled their offline twin bit for bit.\n");
     let _ = writeln!(md, "| case | tick lateness p50 / p99 / max (us) | late ticks (> 100 us) | emulator error p99 (us) | messages to the client | runs equal to offline |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
     let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={seconds:?}")])?;
