@@ -221,14 +221,48 @@ fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, ContactSta
     Ok((faults, slave.contact()))
 }
 
-/// Step-grid history of one side's position for the continuous model.
+/// Step-grid history of one side's position for the continuous model, kept back to the delay
+/// bound only: memory follows the delay, not the run's length.
 struct History {
     x0_m: Vec2,
     dt_s: f64,
-    x_m: Vec<Vec2>,
+    /// Positions at steps `first ..= first + x_m.len() - 1`.
+    x_m: std::collections::VecDeque<Vec2>,
+    first: usize,
+    keep: usize,
 }
 
 impl History {
+    /// A history read with delays up to `max_delay_s`.
+    fn new(x0_m: Vec2, dt_s: f64, max_delay_s: f64) -> History {
+        // A stage at `t in [t_n, t_n + dt]` reads `t - T(t) >= t_n - T_max`, at most
+        // `ceil(T_max / dt) + 1` steps back; two more for the interpolation's right end and
+        // the rounding of the division.
+        let keep = (max_delay_s / dt_s).ceil() as usize + 3;
+        History {
+            x0_m,
+            dt_s,
+            x_m: std::collections::VecDeque::with_capacity(keep + 1),
+            first: 0,
+            keep,
+        }
+    }
+
+    /// The position at the next step.
+    fn push(&mut self, x_m: Vec2) {
+        if self.x_m.len() == self.keep {
+            self.x_m.pop_front();
+            self.first += 1;
+        }
+        self.x_m.push_back(x_m);
+    }
+
+    /// The position at step `k` (kept by construction: `k` is never older than the bound).
+    #[inline]
+    fn at(&self, k: usize) -> Vec2 {
+        self.x_m[k.max(self.first) - self.first]
+    }
+
     /// Position at `tau_s`, which may lie inside the current step `(t_n, t_stage]`: there the
     /// stage's own position `x_stage` at `t_stage` closes the interpolation, which makes a zero
     /// delay exact.
@@ -237,19 +271,19 @@ impl History {
         if tau_s <= 0.0 {
             return self.x0_m;
         }
-        let n = self.x_m.len() - 1; // index of t_n, the start of the current step
+        let n = self.first + self.x_m.len() - 1; // index of t_n, the start of the current step
         let t_n = n as f64 * self.dt_s;
         if tau_s >= t_n {
             let span = t_stage_s - t_n;
             if span <= 0.0 {
-                return self.x_m[n];
+                return self.at(n);
             }
             let w = ((tau_s - t_n) / span).min(1.0);
-            return self.x_m[n] + (x_stage - self.x_m[n]) * w;
+            return self.at(n) + (x_stage - self.at(n)) * w;
         }
         let k = ((tau_s / self.dt_s).floor() as usize).min(n - 1);
         let w = tau_s / self.dt_s - k as f64;
-        self.x_m[k] + (self.x_m[k + 1] - self.x_m[k]) * w
+        self.at(k) + (self.at(k + 1) - self.at(k)) * w
     }
 }
 
@@ -262,17 +296,9 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, Contact
         sc.slave.controller.kinematics,
     );
     let (mut sm, mut ss) = (sc.master.initial_state(), sc.slave.initial_state());
-    let cap = sc.steps as usize + 1;
-    let mut hm = History {
-        x0_m: sc.master.x0_m,
-        dt_s: sc.dt_s,
-        x_m: Vec::with_capacity(cap),
-    };
-    let mut hs = History {
-        x0_m: sc.slave.x0_m,
-        dt_s: sc.dt_s,
-        x_m: Vec::with_capacity(cap),
-    };
+    // The master's position is read through Tm, the slave's through Ts.
+    let mut hm = History::new(sc.master.x0_m, sc.dt_s, sc.tm.upper_bound_s());
+    let mut hs = History::new(sc.slave.x0_m, sc.dt_s, sc.ts.upper_bound_s());
     let mut faults = Faults::default();
     let mut contact = ContactMeter::default();
     for i in 0..=sc.steps {
@@ -286,8 +312,8 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<(Faults, Contact
             let fe = slave.environment.force_n(f.x_m, f.xd_m_s);
             contact.tick(&slave.environment, t, sc.dt_s, f.x_m, f.xd_m_s, fe);
         }
-        hm.x_m.push(xm);
-        hs.x_m.push(xs);
+        hm.push(xm);
+        hs.push(xs);
         // Time-only inputs at the three distinct stage times; the first is also t itself.
         let times = rk4::stage_times(t, sc.dt_s);
         let tm = times.map(|t| sc.tm.delay_s(t));

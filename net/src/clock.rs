@@ -18,6 +18,14 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+/// The system's wall-clock time, ns since the Unix epoch.
+pub fn unix_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
 /// Time source and sleeper of a real-time program.
 pub trait Clock: Send + Sync {
     /// Now, ns since the Unix epoch.
@@ -174,10 +182,7 @@ impl Clock for SystemClock {
     }
 
     fn now_unix_ns(&self) -> u64 {
-        SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0)
+        unix_now_ns()
     }
 
     fn sleep_until(&self, deadline_unix_ns: u64) {

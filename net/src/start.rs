@@ -20,6 +20,11 @@ use zenoh::Wait;
 
 /// How far ahead of the announcement t = 0 is placed, ns.
 pub const START_MARGIN_NS: u64 = 500_000_000;
+
+/// How long after t = 0 an arm may still hear the start and begin, ns: an arm present at the
+/// announcement hears it about `START_MARGIN_NS` early; this covers the VM's stalls (up to
+/// about 135 ms seen) and no more.
+pub const LATE_JOIN_NS: u64 = 200_000_000;
 /// How often the announcement is repeated, ms.
 pub const ANNOUNCE_PERIOD_MS: u64 = 100;
 
@@ -79,7 +84,20 @@ pub fn arm_wait_for_start(
                 ))
                 .into())
             }
-            Ok(m) => return Ok((m.epoch_unix_ns, token)),
+            Ok(m) => {
+                // An arm that hears t = 0 only after it has passed (a restarted arm, or one
+                // started into a running session) would run through every missed tick in a
+                // burst, with a state it cannot justify: refuse instead.
+                let now = crate::clock::unix_now_ns();
+                if clock == ClockMode::Real && now > m.epoch_unix_ns + LATE_JOIN_NS {
+                    bail!(
+                        "{side}: the run of session {session_name} started {:.3} s ago (t = 0 at unix {} ns): an arm cannot join a running session, it would have to run through the missed ticks at once; start the three programs again, or this one under a fresh --session",
+                        (now - m.epoch_unix_ns) as f64 * 1e-9,
+                        m.epoch_unix_ns
+                    );
+                }
+                return Ok((m.epoch_unix_ns, token));
+            }
             Err(mpsc::RecvTimeoutError::Timeout) => {
                 if Instant::now() >= deadline {
                     bail!(

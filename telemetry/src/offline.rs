@@ -10,8 +10,10 @@ use common::Side;
 
 /// A [`Collect`] that also records every row, side row and channel record.
 pub struct RecordingSink {
-    /// What the run produced.
+    /// What the run produced (the channel records only if [`RecordingSink::keep_channel`]).
     pub collect: Collect,
+    /// Keep the channel records in `collect` (off when the caller streams them elsewhere).
+    pub keep_channel: bool,
     recorder: Recorder,
     sides_seen: bool,
     error: Option<McapError>,
@@ -22,6 +24,7 @@ impl RecordingSink {
     pub fn new(recorder: Recorder) -> RecordingSink {
         RecordingSink {
             collect: Collect::default(),
+            keep_channel: true,
             recorder,
             sides_seen: false,
             error: None,
@@ -65,7 +68,9 @@ impl Sink for RecordingSink {
             let r = self.recorder.channel(&record, None);
             self.keep(r);
         }
-        self.collect.channel(record);
+        if self.keep_channel {
+            self.collect.channel(record);
+        }
     }
     fn sides(&mut self, master: &SideRow, slave: &SideRow) {
         self.sides_seen = true;

@@ -84,6 +84,31 @@ pub fn run(args: SimArgs) -> Result<()> {
     Ok(())
 }
 
+/// The sink of `teleop sim`: rows to the recorder (and kept for the figures), each sample's
+/// record to `channel.csv` as it is decided.
+struct SimSink {
+    record: telemetry::RecordingSink,
+    channel: Option<net::files::CsvWriter<common::channel::ChannelRecord>>,
+    error: Option<anyhow::Error>,
+}
+
+impl common::sim::Sink for SimSink {
+    fn row(&mut self, row: &common::sim::TrajectoryRow) {
+        self.record.row(row);
+    }
+    fn channel(&mut self, record: common::channel::ChannelRecord) {
+        if let (Some(csv), None) = (&mut self.channel, &self.error) {
+            if let Err(e) = csv.write(&record) {
+                self.error = Some(e);
+            }
+        }
+        self.record.channel(record);
+    }
+    fn sides(&mut self, m: &common::tick::SideRow, s: &common::tick::SideRow) {
+        self.record.sides(m, s);
+    }
+}
+
 /// Run `loaded` offline with `model` and write the run folder `dir` (no figures).
 pub fn simulate_to_dir(
     loaded: &LoadedScenario,
@@ -102,8 +127,18 @@ pub fn simulate_to_dir(
         extra: [("delay_model".to_string(), model.name().to_string())].into(),
     };
     let recorder = telemetry::Recorder::new(sc, &info, Some(&dir.join("run.mcap")), None)?;
-    let mut sink = telemetry::RecordingSink::new(recorder);
-    sink.log(
+    // `channel.csv` (the sampled model) is streamed as the samples are decided.
+    let channel_csv = dir.join("channel.csv");
+    let mut sink = SimSink {
+        record: telemetry::RecordingSink::new(recorder),
+        channel: match model {
+            DelayModel::Sampled => Some(net::files::CsvWriter::create(&channel_csv)?),
+            DelayModel::Continuous => None,
+        },
+        error: None,
+    };
+    sink.record.keep_channel = false;
+    sink.record.log(
         0.0,
         telemetry::LogLevel::Info,
         &format!(
@@ -117,7 +152,13 @@ pub fn simulate_to_dir(
         ),
     );
     let (faults, contact) = simulate_into(sc, model, &mut sink)?;
-    let (collect, recorded) = sink.finish();
+    if let Some(e) = sink.error {
+        return Err(e);
+    }
+    if let Some(mut csv) = sink.channel {
+        csv.flush()?;
+    }
+    let (collect, recorded) = sink.record.finish();
     recorded?;
     let out = SimOutput {
         metrics: metrics_from_rows(sc, &collect.rows, contact),
@@ -128,11 +169,8 @@ pub fn simulate_to_dir(
     let wall_time_s = started.elapsed().as_secs_f64();
     trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
     // The sampled model decides every sample's fate as the channel emulator does: the same
-    // `channel.csv` model columns as a distributed run of the scenario.
-    let channel_csv = dir.join("channel.csv");
-    if model == DelayModel::Sampled {
-        net::files::write_csv(&channel_csv, &out.channel)?;
-    } else if channel_csv.exists() {
+    // `channel.csv` model columns as a distributed run of the scenario (written above).
+    if model == DelayModel::Continuous && channel_csv.exists() {
         std::fs::remove_file(&channel_csv)
             .with_context(|| format!("removing {}", channel_csv.display()))?;
     }

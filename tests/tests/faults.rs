@@ -311,26 +311,7 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
     ]);
     assert_success(&sim);
     std::fs::copy(dir.join("offline").join("scenario.toml"), &scenario).unwrap();
-    let spawn = |role: &str| {
-        let log = std::fs::File::create(dir.join(format!("{role}.log"))).unwrap();
-        Command::new(teleop_bin())
-            .arg(role)
-            .arg("--scenario")
-            .arg(&scenario)
-            .args(["--session", &session, "--out", dir.to_str().unwrap()])
-            .args([
-                if role == "channel-emulator" {
-                    "--listen"
-                } else {
-                    "--connect"
-                },
-                &endpoint,
-            ])
-            .stdout(log.try_clone().unwrap())
-            .stderr(log)
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |role: &str| spawn_role(&dir, &scenario, &session, &endpoint, role, role);
     let mut emulator = spawn("channel-emulator");
     let mut master = spawn("master");
     let mut slave = spawn("slave");
@@ -437,5 +418,84 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
             "max deviation from the twin with the same outage {:.4} mm ({late} late samples)",
             dev * 1e3
         );
+    }
+}
+
+/// Start `role` of a hand-made run (like the three programs by hand), logging to
+/// `<log>.log` in `dir`.
+fn spawn_role(
+    dir: &std::path::Path,
+    scenario: &std::path::Path,
+    session: &str,
+    endpoint: &str,
+    role: &str,
+    log: &str,
+) -> std::process::Child {
+    let log = std::fs::File::create(dir.join(format!("{log}.log"))).unwrap();
+    Command::new(teleop_bin())
+        .arg(role)
+        .arg("--scenario")
+        .arg(scenario)
+        .args(["--session", session, "--out", dir.to_str().unwrap()])
+        .args([
+            if role == "channel-emulator" {
+                "--listen"
+            } else {
+                "--connect"
+            },
+            endpoint,
+        ])
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .unwrap()
+}
+
+/// A slave restarted into a running session refuses to join (it would run through the
+/// ticks it missed in a burst) and says why; the run it left goes on without it.
+#[test]
+fn a_restarted_arm_refuses_to_join_a_running_session() {
+    let _rt = realtime_guard();
+    let dir = scratch("faults-arm-restart");
+    let port = net::session::free_loopback_port(false).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = format!("armrestart{}", std::process::id());
+    let scenario = dir.join("scenario.toml");
+    let sim = teleop(&[
+        "sim",
+        "--no-plots",
+        "--set",
+        "run.duration_s=6.0",
+        "--out",
+        dir.join("offline").to_str().unwrap(),
+    ]);
+    assert_success(&sim);
+    std::fs::copy(dir.join("offline").join("scenario.toml"), &scenario).unwrap();
+    let spawn = |role: &str, log: &str| spawn_role(&dir, &scenario, &session, &endpoint, role, log);
+    let mut emulator = spawn("channel-emulator", "channel-emulator");
+    let mut master = spawn("master", "master");
+    let mut slave = spawn("slave", "slave");
+    std::thread::sleep(Duration::from_millis(2500));
+    slave.kill().unwrap();
+    let _ = slave.wait();
+    let started = Instant::now();
+    let again = spawn("slave", "slave-again").wait().unwrap();
+    let text = std::fs::read_to_string(dir.join("slave-again.log")).unwrap();
+    println!("{text}");
+    assert!(!again.success(), "the restarted slave ran");
+    assert!(
+        text.contains("an arm cannot join a running session") && text.contains("started"),
+        "{text}"
+    );
+    // It refused at the first announcement it heard (every 100 ms), not after its timeout.
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        started.elapsed()
+    );
+    assert!(!dir.join("slave-again.csv").exists());
+    for c in [&mut master, &mut emulator] {
+        let _ = c.kill();
+        let _ = c.wait();
     }
 }

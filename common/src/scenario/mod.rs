@@ -27,6 +27,17 @@ use crate::{Side, Vec2};
 /// The paper's setup (Section 4, slave g = 5, adaptive), also the default scenario.
 pub const PAPER_TOML: &str = include_str!("paper.toml");
 
+/// The smallest step a scenario may ask for, s (a microsecond: 10^6 RK4 steps per simulated
+/// second; nothing in the model needs finer).
+pub const MIN_DT_S: f64 = 1e-6;
+
+/// The most steps a run may have (28 h at 1 kHz): refused up front beyond it, never an abort.
+pub const MAX_STEPS: u64 = 100_000_000;
+
+/// The most rows a run may log: the figures are computed from the logged rows, which are
+/// kept in memory (about 250 bytes each, so 2.5 GB at this bound).
+pub const MAX_LOGGED_ROWS: u64 = 10_000_000;
+
 /// A scenario was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {

@@ -19,13 +19,39 @@ impl Scenario {
                 format!("must not exceed run.duration_s = {duration_s}, got {dt_s}"),
             ));
         }
-        let steps = (duration_s / dt_s).round() as u64;
+        if dt_s < super::MIN_DT_S {
+            return Err(invalid(
+                "run.dt_s",
+                format!("must be at least {} s, got {dt_s}", super::MIN_DT_S),
+            ));
+        }
+        let steps_f = (duration_s / dt_s).round();
+        if steps_f > super::MAX_STEPS as f64 {
+            return Err(invalid(
+                "run.duration_s",
+                format!(
+                    "{duration_s} s at run.dt_s = {dt_s} s is {steps_f:.3e} steps, more than the {:.0e} a run may have (memory and files grow with the steps logged)",
+                    super::MAX_STEPS as f64
+                ),
+            ));
+        }
+        let steps = steps_f as u64;
         let log_every = match run.log_every {
             Some(0) => return Err(invalid("run.log_every", "must be >= 1, got 0")),
             Some(n) => n as u64,
             // A row at least every 10 ms.
             None => ((0.01 / dt_s).floor() as u64).max(1),
         };
+        let rows = steps / log_every + 1;
+        if rows > super::MAX_LOGGED_ROWS {
+            return Err(invalid(
+                "run.log_every",
+                format!(
+                    "{rows} rows would be logged ({steps} steps, one row every {log_every}), more than the {:.0e} a run keeps for its figures: log less often",
+                    super::MAX_LOGGED_ROWS as f64
+                ),
+            ));
+        }
         let master = side_config(Side::Master, &raw.master)?;
         let slave = side_config(Side::Slave, &raw.slave)?;
         let (channel, tm, ts) = channel_and_delays(&raw, dt_s)?;
