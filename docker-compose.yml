@@ -1,4 +1,6 @@
-# The three programs as containers on a private network, plus a one-shot collector.
+# The three programs as containers, plus a one-shot collector, on two private networks: the
+# master on `ground`, the slave on `space`, the channel emulator on both. The arms have no route
+# to each other: everything between them passes the relay (tested).
 #
 #   docker/build.sh                                  # once: build the teleop image
 #   docker-compose run --rm report                   # run, collect, exit with the run's status
@@ -18,7 +20,6 @@ x-teleop: &teleop
   build:
     context: docker
     dockerfile: missing-image.Dockerfile
-  networks: [teleop]
   volumes:
     - ./scenarios:/scenarios:ro
     - ${RUNS_DIR:-./runs}/${SCENARIO:-paper}:/out
@@ -28,6 +29,7 @@ services:
     <<: *teleop
     command: ["channel-emulator", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--listen", "tcp/0.0.0.0:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
+    networks: [ground, space]
     healthcheck:
       test: ["CMD", "/usr/local/bin/teleop", "healthcheck", "--tcp", "127.0.0.1:7447"]
       interval: 1s
@@ -36,6 +38,7 @@ services:
 
   slave:
     <<: *teleop
+    networks: [space]
     command: ["slave", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
     depends_on:
@@ -44,6 +47,7 @@ services:
 
   master:
     <<: *teleop
+    networks: [ground]
     command: ["master", "--scenario", "/scenarios/${SCENARIO:-paper}.toml",
               "--session", "compose", "--connect", "tcp/channel-emulator:7447", "--out", "/out", "--clock", "${CLOCK:-real}"]
     depends_on:
@@ -52,6 +56,7 @@ services:
 
   report:
     <<: *teleop
+    networks: [ground]
     command: ["collect", "/out"]
     depends_on:
       master:
@@ -62,5 +67,9 @@ services:
         condition: service_completed_successfully
 
 networks:
-  teleop:
+  # The lab's side.
+  ground:
+    internal: true
+  # The robot's side.
+  space:
     internal: true

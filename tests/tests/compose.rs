@@ -308,13 +308,71 @@ fn a_partitioned_slave_container_recovers() {
         }
         std::thread::sleep(Duration::from_millis(100));
     };
+    // The topology: the master (on `ground`) has no route to the slave (on `space`), nor the
+    // slave to the master; each reaches the emulator, which is on both. Nothing listens on
+    // the arms, so a reachable address would answer "connection refused".
+    let master = String::from_utf8_lossy(&project.compose(&["ps", "-q", "master"]).stdout)
+        .trim()
+        .to_string();
+    let ip_on = |container: &str, net: &str| {
+        let out = docker(&[
+            "inspect",
+            "-f",
+            &format!(
+                "{{{{(index .NetworkSettings.Networks \"{}_{net}\").IPAddress}}}}",
+                project.name
+            ),
+            container,
+        ]);
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    let (slave_ip, master_ip) = (ip_on(&slave, "space"), ip_on(&master, "ground"));
+    assert!(
+        !slave_ip.is_empty() && !master_ip.is_empty(),
+        "no addresses: {slave_ip:?} {master_ip:?}"
+    );
+    let probe = |from: &str, addr: &str| {
+        docker(&[
+            "exec",
+            from,
+            "/usr/local/bin/teleop",
+            "healthcheck",
+            "--tcp",
+            addr,
+        ])
+    };
+    for (from, to, addr) in [
+        ("master", "slave", format!("{slave_ip}:7447")),
+        ("slave", "master", format!("{master_ip}:7447")),
+    ] {
+        let id = if from == "master" { &master } else { &slave };
+        let out = probe(id, &addr);
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        println!("{from} -> {to} ({addr}): {}", err.trim());
+        assert!(
+            !out.status.success(),
+            "the {from} reached the {to} at {addr}"
+        );
+        assert!(
+            !err.contains("refused"),
+            "the {from} has a route to the {to}: {err}"
+        );
+    }
+    for (from, id) in [("master", &master), ("slave", &slave)] {
+        let out = probe(id, "channel-emulator:7447");
+        assert!(
+            out.status.success(),
+            "the {from} cannot reach the emulator: {}",
+            show(&out)
+        );
+    }
     let cut_at_ns = epoch_ns + 4_000_000_000;
     let now_ns = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .unwrap()
         .as_nanos() as u64;
     std::thread::sleep(Duration::from_nanos(cut_at_ns.saturating_sub(now_ns)));
-    let network = format!("{}_teleop", project.name);
+    let network = format!("{}_space", project.name);
     let cut = docker(&["network", "disconnect", &network, &slave]);
     assert!(cut.status.success(), "disconnect: {}", show(&cut));
     std::thread::sleep(Duration::from_secs(2));
