@@ -90,7 +90,6 @@ pub fn run(args: NodeArgs) -> Result<()> {
         Some(record::start(recorder, !lockstep))
     };
     let record_tx = recording.as_ref().map(|(tx, _)| tx.clone());
-    let wall = |clock: &SystemClock| (!lockstep).then(|| clock.now_unix_ns());
     let say = |t_s: f64, level: telemetry::LogLevel, text: String| {
         match level {
             telemetry::LogLevel::Warning => tracing::warn!("{text}"),
@@ -102,7 +101,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
                 level,
                 "channel-emulator".into(),
                 text,
-                wall(&clock),
+                tx.publish_ns(None),
             ));
         }
     };
@@ -185,66 +184,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_states()))?
     };
     // Both arms' telemetry (logged rows, log lines, end markers) to the recorder.
-    let ended: Arc<[std::sync::atomic::AtomicBool; 2]> = Arc::new(Default::default());
-    let _telemetry_sub = match &record_tx {
-        Some(tx) => {
-            let tx = tx.clone();
-            let ended = ended.clone();
-            let session_name = args.session.clone();
-            let arrival_clock = clock.clone();
-            let prefix = format!("{}/", keys.root());
-            Some(
-                session
-                    .declare_subscriber(keys.all_telemetry())
-                    .callback(move |sample| {
-                        let key = sample.key_expr().as_str();
-                        let Some(side) = key
-                            .strip_prefix(&prefix)
-                            .and_then(|k| k.strip_suffix("/telemetry"))
-                            .and_then(relay::stream_side)
-                        else {
-                            return;
-                        };
-                        let Ok(msg) = net::wire::decode::<net::wire::TelemetryMsg>(
-                            &sample.payload().to_bytes(),
-                        ) else {
-                            return;
-                        };
-                        if msg.session != session_name {
-                            return;
-                        }
-                        let wall = (!lockstep).then(|| arrival_clock.now_unix_ns());
-                        let item = match msg.item {
-                            net::wire::TelemetryItem::Row(r) => record::Item::Row(side, r, wall),
-                            net::wire::TelemetryItem::Log { t_s, level, text } => {
-                                record::Item::Log(
-                                    t_s,
-                                    match level {
-                                        net::wire::LogLevel::Info => telemetry::LogLevel::Info,
-                                        net::wire::LogLevel::Warning => {
-                                            telemetry::LogLevel::Warning
-                                        }
-                                        net::wire::LogLevel::Error => telemetry::LogLevel::Error,
-                                    },
-                                    side.name().into(),
-                                    text,
-                                    wall,
-                                )
-                            }
-                            net::wire::TelemetryItem::End { rows } => {
-                                ended[side_index(side)]
-                                    .store(true, std::sync::atomic::Ordering::Release);
-                                record::Item::End(side, rows)
-                            }
-                        };
-                        tx.send(item);
-                    })
-                    .wait()
-                    .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_telemetry()))?,
-            )
-        }
-        None => None,
-    };
+    let telemetry_in = record_tx
+        .as_ref()
+        .map(|tx| record::TelemetryIn::subscribe(&session, &keys, &args.session, tx.clone()))
+        .transpose()?;
     let start_msg = StartMsg {
         session: args.session.clone(),
         epoch_unix_ns: epoch,
@@ -390,15 +333,9 @@ pub fn run(args: NodeArgs) -> Result<()> {
     // little, then close the log.
     let recording = match recording {
         Some((tx, thread)) => {
-            let deadline = Instant::now() + Duration::from_secs(2);
-            while Instant::now() < deadline
-                && !ended
-                    .iter()
-                    .all(|e| e.load(std::sync::atomic::Ordering::Acquire))
-            {
-                std::thread::sleep(Duration::from_millis(10));
+            if let Some(t) = telemetry_in {
+                t.wait_for_both_ends(Duration::from_secs(2));
             }
-            drop(_telemetry_sub);
             let t_end = sc.duration_s;
             say(
                 t_end,

@@ -5,13 +5,16 @@
 use common::channel::ChannelRecord;
 use common::Side;
 use net::arm_node::ArmRow;
+use net::session::Keys;
+use net::wire::{decode, LogLevel, TelemetryItem, TelemetryMsg};
 use serde::Serialize;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use telemetry::LogLevel as Level;
 use telemetry::{RecordStats, Recorder};
+use zenoh::Wait;
 
 /// Items the recording thread may hold: a few seconds of a paper run's messages.
 const QUEUE: usize = 1 << 16;
@@ -71,6 +74,79 @@ impl RecordTx {
         if let Err(TrySendError::Full(_)) = self.tx.try_send(item) {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
+    }
+}
+
+/// Both arms' telemetry topics, fed to the recorder: their logged rows, log lines and end
+/// markers (a payload that does not decode, or of another session, is ignored: nothing here
+/// reaches an arm).
+pub struct TelemetryIn {
+    ended: Arc<[AtomicBool; 2]>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+impl TelemetryIn {
+    /// Subscribe to `teleop/<session>/*/telemetry`.
+    pub fn subscribe(
+        session: &zenoh::Session,
+        keys: &Keys,
+        session_name: &str,
+        tx: RecordTx,
+    ) -> anyhow::Result<TelemetryIn> {
+        let ended: Arc<[AtomicBool; 2]> = Arc::new(Default::default());
+        let seen = ended.clone();
+        let session_name = session_name.to_string();
+        let prefix = format!("{}/", keys.root());
+        let sub = session
+            .declare_subscriber(keys.all_telemetry())
+            .callback(move |sample| {
+                let side = sample
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&prefix)
+                    .and_then(|k| k.strip_suffix("/telemetry"))
+                    .and_then(crate::relay::stream_side);
+                let msg = decode::<TelemetryMsg>(&sample.payload().to_bytes());
+                let (Some(side), Ok(msg)) = (side, msg) else {
+                    return;
+                };
+                if msg.session != session_name {
+                    return;
+                }
+                let wall = tx.publish_ns(None);
+                tx.send(match msg.item {
+                    TelemetryItem::Row(r) => Item::Row(side, r, wall),
+                    TelemetryItem::Log { t_s, level, text } => {
+                        Item::Log(t_s, level_of(level), side.name().into(), text, wall)
+                    }
+                    TelemetryItem::End { rows } => {
+                        seen[side as usize].store(true, Ordering::Release);
+                        Item::End(side, rows)
+                    }
+                });
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.all_telemetry()))?;
+        Ok(TelemetryIn { ended, _sub: sub })
+    }
+
+    /// Wait, up to `within`, for both arms' end markers (their last telemetry may trail
+    /// their last states), then stop listening.
+    pub fn wait_for_both_ends(self, within: std::time::Duration) {
+        let deadline = std::time::Instant::now() + within;
+        while std::time::Instant::now() < deadline
+            && !self.ended.iter().all(|e| e.load(Ordering::Acquire))
+        {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+}
+
+fn level_of(level: LogLevel) -> Level {
+    match level {
+        LogLevel::Info => Level::Info,
+        LogLevel::Warning => Level::Warning,
+        LogLevel::Error => Level::Error,
     }
 }
 

@@ -107,6 +107,11 @@ impl Kinematics {
         )
     }
 
+    /// Position of the elbow (the end of link 1), m.
+    pub fn elbow_m(&self, q: Vec2) -> Vec2 {
+        Vec2::new(self.l1_m * q[0].cos(), self.l1_m * q[0].sin())
+    }
+
     /// Jacobian `J(q) = dh/dq` of (25), m/rad. `det J = l1 l2 sin q2`.
     pub fn jacobian(&self, q: Vec2) -> Mat2 {
         self.jacobian_at(&Pose::new(q))

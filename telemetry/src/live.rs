@@ -37,12 +37,26 @@ pub struct Live {
     addr: SocketAddr,
 }
 
+fn parse(addr: &str) -> Result<SocketAddr, LiveError> {
+    addr.parse().map_err(|_| LiveError::Address {
+        addr: addr.to_string(),
+    })
+}
+
+/// Refuse an address that is not `IP:PORT` or cannot be listened on now (for a program that
+/// hands the address to another one, before anything starts).
+pub fn check_addr(addr: &str) -> Result<(), LiveError> {
+    std::net::TcpListener::bind(parse(addr)?).map_err(|e| LiveError::Bind {
+        addr: addr.to_string(),
+        reason: e.to_string(),
+    })?;
+    Ok(())
+}
+
 impl Live {
     /// Serve on `addr` (`IP:PORT`; port 0: any free one).
     pub fn start(addr: &str) -> Result<Live, LiveError> {
-        let parsed: SocketAddr = addr.parse().map_err(|_| LiveError::Address {
-            addr: addr.to_string(),
-        })?;
+        let parsed = parse(addr)?;
         let bind = |reason: String| LiveError::Bind {
             addr: addr.to_string(),
             reason,

@@ -6,9 +6,7 @@ use crate::mcap_log::{McapError, McapLog, SchemaDef};
 use crate::messages::{json_schema, ArmState, ChannelSample, Tracking};
 use crate::scene;
 use crate::sim_ns;
-use common::arm::Kinematics;
 use common::channel::ChannelRecord;
-use common::environment::Wall;
 use common::scenario::Scenario;
 use common::sim::TrajectoryRow;
 use common::tick::SideRow;
@@ -81,10 +79,9 @@ pub struct Recorder {
     mcap: Option<McapLog>,
     live: Option<Live>,
     topics: BTreeMap<&'static str, Topic>,
-    kinematics: (Kinematics, Kinematics),
-    walls: Vec<Wall>,
     scenario: Scenario,
-    pending: [VecDeque<SideRow>; 2],
+    /// Each arm's rows (with their states) waiting for the other arm's row of the same step.
+    pending: [VecDeque<(SideRow, ArmState)>; 2],
     last_link: [Option<&'static str>; 2],
     stats: RecordStats,
     buf: Vec<u8>,
@@ -194,11 +191,6 @@ impl Recorder {
             mcap,
             live,
             topics,
-            kinematics: (
-                sc.master.controller.kinematics,
-                sc.slave.controller.kinematics,
-            ),
-            walls: sc.environment.walls().to_vec(),
             scenario: sc.clone(),
             pending: [VecDeque::new(), VecDeque::new()],
             last_link: [None, None],
@@ -266,33 +258,27 @@ impl Recorder {
         }
         // Pair it with the other arm's row of the same step.
         let other = 1 - k;
-        while let Some(front) = self.pending[other].front() {
-            if front.step < row.step {
-                self.pending[other].pop_front();
-            } else {
-                break;
-            }
+        while self.pending[other]
+            .front()
+            .is_some_and(|(r, _)| r.step < row.step)
+        {
+            self.pending[other].pop_front();
         }
         match self.pending[other].front() {
-            Some(front) if front.step == row.step => {
-                let o = self.pending[other].pop_front().expect("front exists");
-                let (m, s) = match side {
-                    Side::Master => (*row, o),
-                    Side::Slave => (o, *row),
+            Some((r, _)) if r.step == row.step => {
+                let (o, o_state) = self.pending[other].pop_front().expect("front exists");
+                let ((m, ms), (s, ss)) = match side {
+                    Side::Master => ((*row, state), (o, o_state)),
+                    Side::Slave => ((o, o_state), (*row, state)),
                 };
                 let tr = TrajectoryRow::from_sides(&self.scenario, &m, &s);
-                self.pair(
-                    &tr,
-                    &ArmState::of_side_row(&m),
-                    &ArmState::of_side_row(&s),
-                    publish_ns,
-                )?;
+                self.pair(&tr, &ms, &ss, publish_ns)?;
             }
             _ => {
                 if self.pending[k].len() >= PENDING_ROWS {
                     self.pending[k].pop_front();
                 }
-                self.pending[k].push_back(*row);
+                self.pending[k].push_back((*row, state));
             }
         }
         Ok(())
@@ -319,12 +305,16 @@ impl Recorder {
     ) -> Result<(), McapError> {
         let log_ns = sim_ns(row.t_s);
         self.json("/tracking", &Tracking::of(row), log_ns, publish_ns)?;
+        let sc = &self.scenario;
         let update = scene::scene(
             log_ns,
-            (&self.kinematics.0, &self.kinematics.1),
+            (
+                &sc.master.controller.kinematics,
+                &sc.slave.controller.kinematics,
+            ),
             m,
             s,
-            &self.walls,
+            sc.environment.walls(),
         );
         self.buf.clear();
         update.encode(&mut self.buf).expect("a scene encodes");

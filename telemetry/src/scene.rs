@@ -65,7 +65,7 @@ fn at(x: Vec2) -> Pose {
 /// kinematics; beyond reach (the paper's start), the arm stretched toward `x`.
 fn elbow(k: &Kinematics, x: Vec2) -> Vec2 {
     match k.inverse(x) {
-        Ok(q) => Vec2::new(k.l1_m * q[0].cos(), k.l1_m * q[0].sin()),
+        Ok(q) => k.elbow_m(q),
         Err(_) => x.normalize() * k.l1_m,
     }
 }

@@ -291,27 +291,14 @@ fn garbage_on_the_live_topics_changes_nothing() {
 #[test]
 fn a_restarted_channel_emulator_rejoins_the_running_session() {
     let _rt = realtime_guard();
-    let dir = scratch("faults-emulator-restart");
-    let port = net::session::free_loopback_port(false).unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let session = format!("restart{}", std::process::id());
-    let scenario = dir.join("scenario.toml");
-    let sim = teleop(&[
-        "sim",
-        "--no-plots",
-        "--set",
-        "run.duration_s=16.0",
-        // Every tick logged: the arms' logs then name every remote sample used (below).
-        "--set",
-        "run.log_every=1",
-        "--delay-model",
-        "sampled",
-        "--out",
-        dir.join("offline").to_str().unwrap(),
-    ]);
-    assert_success(&sim);
-    std::fs::copy(dir.join("offline").join("scenario.toml"), &scenario).unwrap();
-    let spawn = |role: &str| spawn_role(&dir, &scenario, &session, &endpoint, role, role);
+    // Every tick logged: the arms' logs then name every remote sample used (below).
+    let run = HandRun::prepare(
+        "faults-emulator-restart",
+        "restart",
+        &["run.duration_s=16.0", "run.log_every=1"],
+    );
+    let (dir, scenario) = (&run.dir, &run.scenario);
+    let spawn = |role: &str| run.spawn(role, role);
     let mut emulator = spawn("channel-emulator");
     let mut master = spawn("master");
     let mut slave = spawn("slave");
@@ -421,34 +408,63 @@ fn a_restarted_channel_emulator_rejoins_the_running_session() {
     }
 }
 
-/// Start `role` of a hand-made run (like the three programs by hand), logging to
-/// `<log>.log` in `dir`.
-fn spawn_role(
-    dir: &std::path::Path,
-    scenario: &std::path::Path,
-    session: &str,
-    endpoint: &str,
-    role: &str,
-    log: &str,
-) -> std::process::Child {
-    let log = std::fs::File::create(dir.join(format!("{log}.log"))).unwrap();
-    Command::new(teleop_bin())
-        .arg(role)
-        .arg("--scenario")
-        .arg(scenario)
-        .args(["--session", session, "--out", dir.to_str().unwrap()])
-        .args([
-            if role == "channel-emulator" {
-                "--listen"
-            } else {
-                "--connect"
-            },
-            endpoint,
-        ])
-        .stdout(log.try_clone().unwrap())
-        .stderr(log)
-        .spawn()
-        .unwrap()
+/// A run of the three programs started by hand (as the README's "three processes by hand"),
+/// on a free loopback port, with the paper scenario under `sets` resolved by `teleop sim`
+/// (whose sampled run, in `dir/offline`, is the run's offline twin).
+struct HandRun {
+    dir: std::path::PathBuf,
+    scenario: std::path::PathBuf,
+    session: String,
+    endpoint: String,
+}
+
+impl HandRun {
+    fn prepare(name: &str, session: &str, sets: &[&str]) -> HandRun {
+        let dir = scratch(name);
+        let port = net::session::free_loopback_port(false).unwrap();
+        let offline = dir.join("offline");
+        let mut args = vec!["sim", "--no-plots", "--delay-model", "sampled"];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        args.extend(["--out", offline.to_str().unwrap()]);
+        assert_success(&teleop(&args));
+        let scenario = dir.join("scenario.toml");
+        std::fs::copy(offline.join("scenario.toml"), &scenario).unwrap();
+        HandRun {
+            dir,
+            scenario,
+            session: format!("{session}{}", std::process::id()),
+            endpoint: format!("tcp/127.0.0.1:{port}"),
+        }
+    }
+
+    /// Start `role`, logging to `<log>.log` in the run's folder.
+    fn spawn(&self, role: &str, log: &str) -> std::process::Child {
+        let log = std::fs::File::create(self.dir.join(format!("{log}.log"))).unwrap();
+        Command::new(teleop_bin())
+            .arg(role)
+            .arg("--scenario")
+            .arg(&self.scenario)
+            .args([
+                "--session",
+                &self.session,
+                "--out",
+                self.dir.to_str().unwrap(),
+            ])
+            .args([
+                if role == "channel-emulator" {
+                    "--listen"
+                } else {
+                    "--connect"
+                },
+                &self.endpoint,
+            ])
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .unwrap()
+    }
 }
 
 /// A slave restarted into a running session refuses to join (it would run through the
@@ -456,22 +472,9 @@ fn spawn_role(
 #[test]
 fn a_restarted_arm_refuses_to_join_a_running_session() {
     let _rt = realtime_guard();
-    let dir = scratch("faults-arm-restart");
-    let port = net::session::free_loopback_port(false).unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let session = format!("armrestart{}", std::process::id());
-    let scenario = dir.join("scenario.toml");
-    let sim = teleop(&[
-        "sim",
-        "--no-plots",
-        "--set",
-        "run.duration_s=6.0",
-        "--out",
-        dir.join("offline").to_str().unwrap(),
-    ]);
-    assert_success(&sim);
-    std::fs::copy(dir.join("offline").join("scenario.toml"), &scenario).unwrap();
-    let spawn = |role: &str, log: &str| spawn_role(&dir, &scenario, &session, &endpoint, role, log);
+    let run = HandRun::prepare("faults-arm-restart", "armrestart", &["run.duration_s=6.0"]);
+    let dir = &run.dir;
+    let spawn = |role: &str, log: &str| run.spawn(role, log);
     let mut emulator = spawn("channel-emulator", "channel-emulator");
     let mut master = spawn("master", "master");
     let mut slave = spawn("slave", "slave");

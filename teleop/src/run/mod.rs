@@ -94,7 +94,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     if let Some(addr) = &args.live {
         // Refuse an address that cannot be served before anything starts (the emulator binds
         // it again a moment later).
-        check_live_addr(addr)?;
+        telemetry::live::check_addr(addr).map_err(|e| net::exit::BadInput(e.to_string()))?;
         println!("  live view: open a Foxglove WebSocket connection to ws://{addr}");
     }
     let launch = Launch {
@@ -113,19 +113,6 @@ pub fn run(args: RunArgs) -> Result<()> {
         crate::report::render(&dir)?;
     }
     println!("  wrote {}", dir.display());
-    Ok(())
-}
-
-/// `--live ADDR` must be `IP:PORT` and free: exit 2 naming it otherwise.
-fn check_live_addr(addr: &str) -> Result<()> {
-    let parsed: std::net::SocketAddr = addr.parse().map_err(|_| {
-        net::exit::BadInput(format!(
-            "--live {addr}: not an address (expected IP:PORT, e.g. {})",
-            telemetry::live::DEFAULT_ADDR
-        ))
-    })?;
-    std::net::TcpListener::bind(parsed)
-        .map_err(|e| net::exit::BadInput(format!("--live {addr}: cannot listen there: {e}")))?;
     Ok(())
 }
 
