@@ -35,24 +35,24 @@ use net::start::{self, ArmPresence, ANNOUNCE_PERIOD_MS};
 use net::wire::{ClockMode, ReceivedMsg, StartMsg};
 use relay::{Relay, Shared};
 use report::ChannelLog;
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
-/// Run the emulator until both arms are gone (or a signal, or the safety deadline).
+/// Run the emulator until both arms of every session it serves are gone (or a signal, or the
+/// safety deadline).
 pub fn run(args: NodeArgs) -> Result<()> {
     let loaded = args.scenario.load()?;
-    let sc = loaded.scenario.clone();
-    let keys = Keys::new(&args.session)?;
     args.check()?;
-    let lockstep = args.clock == ClockMode::Lockstep;
-    let lead_ns = (args.relay_lead_s * 1e9).round() as u64;
+    let sessions = args.session_dirs()?;
+    if sessions.len() > 1 && args.live.is_some() {
+        return Err(net::exit::BadInput(
+            "--live serves one session; it cannot be combined with several --sessions".into(),
+        )
+        .into());
+    }
     let stop = StopFlag::install()?;
     let clock = Arc::new(SystemClock::new(args.sleep));
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    // The run folder's resolved scenario: whoever collects the run (`teleop collect`) reads it.
-    net::files::write_if_changed(&args.out.join("scenario.toml"), &loaded.resolved_toml)?;
     // The live view first: an address that cannot be bound is bad input, before any waiting.
     let live = match &args.live {
         Some(addr) => {
@@ -65,6 +65,86 @@ pub fn run(args: NodeArgs) -> Result<()> {
         }
         None => None,
     };
+    let session = session::open(args.zenoh.config(
+        Identity::ChannelEmulator,
+        &[],
+        &[DEFAULT_ENDPOINT],
+    )?)?;
+    let result = match sessions.as_slice() {
+        [(name, out)] => serve(&args, &loaded, name, out, &session, &clock, &stop, live),
+        _ => {
+            tracing::info!(
+                "channel-emulator: serving {} sessions: {}",
+                sessions.len(),
+                sessions
+                    .iter()
+                    .map(|(n, _)| n.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            // One thread per session; each runs its own start, schedulers and files.
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = sessions
+                    .iter()
+                    .map(|(name, out)| {
+                        let (args, loaded, session, clock, stop) =
+                            (&args, &loaded, &session, &clock, &stop);
+                        let h = std::thread::Builder::new()
+                            .name(format!("session {name}"))
+                            .spawn_scoped(scope, move || {
+                                serve(args, loaded, name, out, session, clock, stop, None)
+                            });
+                        (name, h)
+                    })
+                    .collect();
+                let mut failed = Vec::new();
+                for (name, h) in handles {
+                    match h.map_err(anyhow::Error::from).and_then(|h| {
+                        h.join()
+                            .map_err(|_| anyhow::anyhow!("its thread panicked"))
+                            .and_then(|r| r)
+                    }) {
+                        Ok(()) => {}
+                        Err(e) => failed.push(format!("{name}: {e:#}")),
+                    }
+                }
+                if failed.is_empty() {
+                    Ok(())
+                } else {
+                    Err(anyhow::anyhow!(
+                        "channel-emulator: {} of {} sessions failed: {}",
+                        failed.len(),
+                        sessions.len(),
+                        failed.join("; ")
+                    ))
+                }
+            })
+        }
+    };
+    session::close_within(session, session::CLOSE_WITHIN);
+    result
+}
+
+/// Serve one session `session_name` (its files in `out`) on the open Zenoh `session`: the
+/// coordinated start, the relay, the recording, until both arms are gone.
+#[allow(clippy::too_many_arguments)]
+fn serve(
+    args: &NodeArgs,
+    loaded: &net::scenario_args::LoadedScenario,
+    session_name: &str,
+    out: &std::path::Path,
+    session: &zenoh::Session,
+    clock: &Arc<SystemClock>,
+    stop: &StopFlag,
+    live: Option<telemetry::Live>,
+) -> Result<()> {
+    let sc = loaded.scenario.clone();
+    let keys = Keys::new(session_name)?;
+    let lockstep = args.clock == ClockMode::Lockstep;
+    let lead_ns = (args.relay_lead_s * 1e9).round() as u64;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // The run folder's resolved scenario: whoever collects the run (`teleop collect`) reads it.
+    net::files::write_if_changed(&out.join("scenario.toml"), &loaded.resolved_toml)?;
     let recording = if args.no_record && live.is_none() {
         None
     } else {
@@ -75,11 +155,11 @@ pub fn run(args: NodeArgs) -> Result<()> {
             scenario_sha256: loaded.sha256_hex.clone(),
             extra: [
                 ("delay_model".to_string(), "sampled".to_string()),
-                ("session".to_string(), args.session.clone()),
+                ("session".to_string(), session_name.to_string()),
             ]
             .into(),
         };
-        let path = args.out.join("run.mcap");
+        let path = out.join("run.mcap");
         let recorder = telemetry::Recorder::new(
             &sc,
             &info,
@@ -105,11 +185,6 @@ pub fn run(args: NodeArgs) -> Result<()> {
             ));
         }
     };
-    let session = session::open(args.zenoh.config(
-        Identity::ChannelEmulator,
-        &[],
-        &[DEFAULT_ENDPOINT],
-    )?)?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive("channel"))
@@ -121,18 +196,18 @@ pub fn run(args: NodeArgs) -> Result<()> {
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring publisher {}: {e}", keys.start()))?;
 
-    let mut presence = ArmPresence::watch(&session, &keys)?;
+    let mut presence = ArmPresence::watch(session, &keys)?;
     // Listen to the raw states before deciding t = 0: if the arms are already running (this
     // emulator was restarted under a live session), adopt their epoch instead of a new one.
     // (Not in lockstep: arms waiting for a grant publish nothing, and cannot be rejoined.)
     let running = (!lockstep)
-        .then(|| start::RunningEpoch::watch(&session, &keys, &args.session))
+        .then(|| start::RunningEpoch::watch(session, &keys, session_name))
         .transpose()?;
     let fresh = start::emulator_wait_for_arms(
         &mut presence,
         clock.as_ref(),
         Duration::from_secs_f64(args.start_timeout_s),
-        &stop,
+        stop,
     )?;
     let epoch = match running
         .as_ref()
@@ -150,20 +225,17 @@ pub fn run(args: NodeArgs) -> Result<()> {
         None => fresh,
     };
     drop(running);
-    let mut log = ChannelLog::create(&args.out.join("channel.csv"))?;
+    let mut log = ChannelLog::create(&out.join("channel.csv"))?;
     log.recorder = record_tx.clone();
-    let shared = Arc::new(Shared {
-        relay: Mutex::new(Relay::new(
-            &sc,
-            &args.session,
-            keys.root(),
-            epoch,
-            lockstep,
-            lead_ns,
-            log,
-        )),
-        wake: Condvar::new(),
-    });
+    let shared = Arc::new(Shared::new(Relay::new(
+        &sc,
+        session_name,
+        keys.root(),
+        epoch,
+        lockstep,
+        lead_ns,
+        log,
+    )));
     // Every stream's raw state: the arms' `master` and `slave`, and a load test's many.
     let _sub = {
         let shared = shared.clone();
@@ -186,10 +258,10 @@ pub fn run(args: NodeArgs) -> Result<()> {
     // Both arms' telemetry (logged rows, log lines, end markers) to the recorder.
     let telemetry_in = record_tx
         .as_ref()
-        .map(|tx| record::TelemetryIn::subscribe(&session, &keys, &args.session, tx.clone()))
+        .map(|tx| record::TelemetryIn::subscribe(session, &keys, session_name, tx.clone()))
         .transpose()?;
     let start_msg = StartMsg {
-        session: args.session.clone(),
+        session: session_name.to_string(),
         epoch_unix_ns: epoch,
         scenario_sha256: loaded.fingerprint_bytes(),
         clock: args.clock,
@@ -234,7 +306,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
                     tracing::info!("channel-emulator: {who} is gone");
                     if let Some(side) = relay::stream_side(&who) {
                         if let Ok(mut r) = shared.relay.lock() {
-                            r.grants[side_index(side)].gone_at = Some(Instant::now());
+                            r.grants[relay::side_index(side)].gone_at = Some(Instant::now());
                         }
                     }
                 }
@@ -305,9 +377,15 @@ pub fn run(args: NodeArgs) -> Result<()> {
     };
 
     if lockstep {
-        schedule::lockstep(&shared, &session, clock.as_ref(), &finished);
+        schedule::lockstep(&shared, session, clock.as_ref(), &finished);
     } else {
-        schedule::real_time(&shared, &session, clock.as_ref(), &finished);
+        // One scheduler per direction; the slave-to-master one on this thread.
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                schedule::real_time(&shared, Side::Master, session, clock.as_ref(), &finished)
+            });
+            schedule::real_time(&shared, Side::Slave, session, clock.as_ref(), &finished);
+        });
     }
     let reason = watcher
         .join()
@@ -315,10 +393,14 @@ pub fn run(args: NodeArgs) -> Result<()> {
 
     let mut relay = shared.relay.lock().expect("relay lock");
     // Whatever is still queued was never published: its row says so.
-    while let Some((_, _, q)) = relay.line.pop_due(f64::INFINITY) {
-        if let Some(r) = &q.record {
-            relay.log.record(q.from, r);
+    let mut unpublished = Vec::new();
+    for line in &mut relay.lines {
+        while let Some((_, _, q)) = line.pop_due(f64::INFINITY) {
+            unpublished.extend(q.record.map(|r| (q.from, r)));
         }
+    }
+    for (from, r) in &unpublished {
+        relay.log.record(*from, r);
     }
     let rejected = relay
         .rejected
@@ -352,7 +434,7 @@ pub fn run(args: NodeArgs) -> Result<()> {
         None => None,
     };
     let report = ChannelReport {
-        session: args.session.clone(),
+        session: session_name.to_string(),
         completed: reason.is_none(),
         reason: reason.clone(),
         epoch_unix_ns: epoch,
@@ -364,14 +446,14 @@ pub fn run(args: NodeArgs) -> Result<()> {
         secure: args.zenoh.tls.is_some(),
         grants,
         cpu_time_s: net::stats::cpu_time_s(),
+        peak_rss_mb: net::stats::peak_rss_mb(),
         recording,
     };
-    net::files::write_json(&args.out.join("channel.json"), &report)?;
+    net::files::write_json(&out.join("channel.json"), &report)?;
     drop(_sub);
     drop(_token);
-    session::close_within(session, session::CLOSE_WITHIN);
     tracing::info!(
-        "channel-emulator: master->slave {} samples, error p50 {:.1} us p99 {:.1} us; slave->master {} samples, error p50 {:.1} us p99 {:.1} us; rejected {:?}",
+        "channel-emulator [{session_name}]: master->slave {} samples, error p50 {:.1} us p99 {:.1} us; slave->master {} samples, error p50 {:.1} us p99 {:.1} us; rejected {:?}",
         report.master_to_slave.samples,
         report.master_to_slave.error_us.p50,
         report.master_to_slave.error_us.p99,
@@ -384,11 +466,4 @@ pub fn run(args: NodeArgs) -> Result<()> {
         anyhow::bail!("channel-emulator: {r}");
     }
     Ok(())
-}
-
-fn side_index(side: Side) -> usize {
-    match side {
-        Side::Master => 0,
-        Side::Slave => 1,
-    }
 }

@@ -52,8 +52,10 @@ pub struct GrantState {
 
 /// Everything behind the relay's lock.
 pub struct Relay {
-    /// Samples waiting to be relayed, by due time.
-    pub line: DelayLine<Queued>,
+    /// Samples waiting to be relayed, by due time: one line per direction (index: the
+    /// sender, [`side_index`]), each with its own scheduler in real time, so a destination
+    /// whose link is cut or slow holds up only its own line.
+    pub lines: [DelayLine<Queued>; 2],
     streams: HashMap<Arc<str>, Stream>,
     sc: Scenario,
     session: String,
@@ -74,20 +76,36 @@ pub struct Relay {
     lookahead: [u64; 2],
 }
 
-/// The relay with the condition variable its scheduler waits on.
+/// The relay with the condition variables its schedulers wait on.
 pub struct Shared {
     /// The state.
     pub relay: Mutex<Relay>,
-    /// Rung when something was queued (or an arm left).
+    /// Lockstep: rung when anything was received (or an arm left).
     pub wake: Condvar,
+    /// Real time: per direction, rung when a sample became the head of its line.
+    pub line_wake: [Condvar; 2],
 }
 
-fn index(side: Side) -> usize {
+impl Shared {
+    /// The shared state of `relay`.
+    pub fn new(relay: Relay) -> Shared {
+        Shared {
+            relay: Mutex::new(relay),
+            wake: Condvar::new(),
+            line_wake: [Condvar::new(), Condvar::new()],
+        }
+    }
+}
+
+/// Index of a direction by its sender (`master`: master to slave, 0).
+pub fn side_index(side: Side) -> usize {
     match side {
         Side::Master => 0,
         Side::Slave => 1,
     }
 }
+
+use side_index as index;
 
 /// Which arm a stream belongs to, from its name: `master`, `master-<n>` (load tests) or the
 /// same for `slave`.
@@ -127,7 +145,7 @@ impl Relay {
         log: ChannelLog,
     ) -> Relay {
         Relay {
-            line: DelayLine::new(),
+            lines: [DelayLine::new(), DelayLine::new()],
             streams: HashMap::new(),
             sc: sc.clone(),
             session: session.to_string(),
@@ -188,23 +206,24 @@ impl Relay {
     }
 
     /// A raw sample arrived on `teleop/<session>/<stream>/state` at `arrival_unix_ns`,
-    /// already decoded (outside the lock).
+    /// already decoded (outside the lock). Returns the direction whose line has a new head
+    /// (its scheduler must look again), if any.
     pub fn arrive(
         &mut self,
         stream: &str,
         decoded: Result<StateMsg, net::wire::DecodeError>,
         arrival_unix_ns: u64,
-    ) -> bool {
+    ) -> Option<Side> {
         let msg = match decoded {
             Ok(m) => m,
             Err(e) => {
                 self.reject(e.reason());
-                return false;
+                return None;
             }
         };
         let Some(from) = stream_side(stream) else {
             self.reject("stream");
-            return false;
+            return None;
         };
         // Real time: a send time must not lie in the future. Lockstep: a sender cannot be past
         // the ticks it was granted.
@@ -225,14 +244,14 @@ impl Relay {
         };
         if let Err(e) = msg.check(&self.session, self.sc.dt_s, latest_send_s) {
             self.reject(e.reason());
-            return false;
+            return None;
         }
         // A stream arrives in order; a sequence number seen before is a replay (or a copy
         // made by a broken network), not a sample: the model decides each sample once.
         let seen = self.streams.get(stream).and_then(|s| s.highest_seq);
         if seen.is_some_and(|h| msg.seq <= h) {
             self.reject("replay");
-            return false;
+            return None;
         }
         let root = &self.root;
         let sc = &self.sc;
@@ -263,11 +282,13 @@ impl Relay {
         if copies.is_empty() {
             // Lost, corrupted beyond use, or due after the run's end: final now.
             self.log.record(from, &record);
-            return false;
+            return None;
         }
         let out_key = s.out_key.clone();
         let seq = msg.seq;
         let mut record = Some(record);
+        let line = &mut self.lines[index(from)];
+        let head_before = line.peek().map(|q| q.publish_unix_ns);
         for (due_s, corrupted) in copies {
             let due_unix_ns = self.epoch_unix_ns + (due_s * 1e9).round() as u64;
             // Real time: the lead before the due instant, or now if the delay is shorter.
@@ -287,7 +308,7 @@ impl Relay {
                 payload[bit / 8] ^= 1 << (bit % 8);
                 self.log.corrupted_copy(from);
             }
-            self.line.push(
+            line.push(
                 due_s,
                 seq,
                 Queued {
@@ -303,7 +324,8 @@ impl Relay {
                 },
             );
         }
-        true
+        let head_after = line.peek().map(|q| q.publish_unix_ns);
+        (head_after != head_before).then_some(from)
     }
 }
 
@@ -314,10 +336,14 @@ impl Shared {
         let Ok(mut relay) = self.relay.lock() else {
             return;
         };
-        let queued = relay.arrive(stream, decoded, arrival_unix_ns);
-        // Lockstep: even a lost sample moves the other arm's grant on.
-        if queued || relay.lockstep {
+        let new_head = relay.arrive(stream, decoded, arrival_unix_ns);
+        // Lockstep: even a lost sample moves the other arm's grant on. Real time: only a new
+        // head changes when its scheduler must wake (a wake-up is a system call; behind the
+        // head, the scheduler will get to it).
+        if relay.lockstep {
             self.wake.notify_one();
+        } else if let Some(from) = new_head {
+            self.line_wake[index(from)].notify_one();
         }
     }
 }

@@ -5,7 +5,7 @@ use anyhow::Result;
 use common::channel::{ChannelRecord, Fate};
 use common::Side;
 use net::files::CsvWriter;
-use net::stats::{spread, Spread};
+use net::stats::{Spread, TimingSeries};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -46,7 +46,8 @@ pub struct DirectionReport {
     /// Delivered samples still queued, unpublished, when the emulator stopped.
     pub pending_at_end: u64,
     /// Publication time minus the time it was scheduled for (due minus the lead, or its
-    /// arrival if that is later), us (real time only).
+    /// arrival if that is later), us (real time only; percentiles to 3 significant digits,
+    /// `net::stats::TimingSeries`).
     pub error_us: Spread,
 }
 
@@ -81,6 +82,9 @@ pub struct ChannelReport {
     pub grants: u64,
     /// CPU time used by the emulator process, s (user + system).
     pub cpu_time_s: f64,
+    /// Peak resident memory of the process, MB.
+    #[serde(default)]
+    pub peak_rss_mb: f64,
     /// What went to `run.mcap` and the live view (absent with `--no-record` and no `--live`).
     #[serde(default)]
     pub recording: Option<crate::record::RecordReport>,
@@ -97,7 +101,8 @@ pub struct ChannelLog {
 #[derive(Default)]
 struct Counts {
     report: DirectionReport,
-    errors_us: Vec<f64>,
+    /// Bounded: one value per published sample would grow with the run.
+    errors_us: TimingSeries,
 }
 
 fn index(side: Side) -> usize {
@@ -153,7 +158,7 @@ impl ChannelLog {
         }
         d.report.duplicated += r.duplicate_due_s.is_some() as u64;
         if let Some(e) = r.error_us {
-            d.errors_us.push(e);
+            d.errors_us.record_us(e);
         }
         if let Err(e) = self.csv.write(r) {
             tracing::warn!("channel-emulator: {e:#}");
@@ -170,7 +175,7 @@ impl ChannelLog {
     pub fn finish(&mut self) -> Result<[DirectionReport; 2]> {
         self.csv.flush()?;
         Ok(std::mem::take(&mut self.dirs).map(|mut d| {
-            d.report.error_us = spread(&mut d.errors_us);
+            d.report.error_us = d.errors_us.spread();
             d.report
         }))
     }

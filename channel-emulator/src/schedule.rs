@@ -1,14 +1,17 @@
-//! The scheduler: one thread that publishes each queued sample when it is due.
+//! The schedulers: the threads that publish each queued sample when it is due.
 //!
-//! Real time: it waits on the condition variable until shortly before the earliest
-//! publication instant (`due - lead`; woken early when a sample arrives), then sleeps the rest
-//! through the clock seam with 1 us timer slack and a short spin, and publishes express
-//! (unbatched). No busy loop: the arms need the other core.
+//! Real time: one thread per direction. Each waits on its direction's condition variable until
+//! shortly before the earliest publication instant of its line (`due - lead`; woken early when
+//! an arriving sample becomes the head), then sleeps the rest through the clock seam with 1 us
+//! timer slack and a short spin, and publishes the head and every sample due within 20 us of
+//! it (not express: Zenoh batches only under back-pressure). No busy loop: the arms need the other core. A destination whose
+//! link is cut blocks its own thread (congestion control `Block`: nothing is dropped), never
+//! the other direction's.
 //!
 //! Lockstep: it publishes every queued sample at once, then each arm's new grant on the same
 //! topic (one publisher per topic, so a grant never overtakes the samples it covers).
 
-use crate::relay::Shared;
+use crate::relay::{side_index, Shared};
 use common::Side;
 use net::clock::Clock;
 use net::node::StopFlag;
@@ -26,7 +29,7 @@ const HANDOVER_NS: u64 = 300_000;
 /// Idle wait of the scheduler, so the end of the run is noticed with a far item queued.
 const IDLE: Duration = Duration::from_millis(20);
 
-/// One express publisher per output topic, declared on first use.
+/// One publisher per output topic, declared on first use.
 struct Publishers<'a> {
     session: &'a zenoh::Session,
     express: bool,
@@ -58,46 +61,77 @@ impl Publishers<'_> {
     }
 }
 
-/// Publish each queued sample at its time until `finished` is raised.
+/// How far past the batch's instant a sample may be due and still go out with it, ns: samples
+/// due within this much of each other are published together, after one wake-up.
+const BATCH_WINDOW_NS: u64 = 20_000;
+
+/// Publish each queued sample of direction `from` at its time until `finished` is raised.
+/// One such thread runs per direction: a `put` that blocks (a cut link under `Block`) holds up
+/// only its own direction's samples.
 pub fn real_time(
     shared: &Shared,
+    from: Side,
     session: &zenoh::Session,
     clock: &dyn Clock,
     finished: &StopFlag,
 ) {
     clock.prepare_thread();
+    let k = side_index(from);
+    let wake = &shared.line_wake[k];
     let mut publishers = Publishers {
         session,
-        express: true,
+        // Not express: Zenoh's adaptive batching sends each message at once when its link is
+        // idle and batches only under back-pressure (`bench channel`: at 10 streams p99 0.3 ms
+        // against 1.4 ms express, at 50 streams 2.8 ms against seconds behind).
+        express: false,
         map: HashMap::new(),
     };
+    let mut batch = Vec::new();
+    let mut done = Vec::new();
     let mut relay = shared.relay.lock().expect("relay lock");
     loop {
         if finished.raised() {
             return;
         }
         // The line orders by due time in seconds; each item carries its wall-clock instant.
-        let Some(at_ns) = relay.line.peek().map(|q| q.publish_unix_ns) else {
-            relay = shared.wake.wait_timeout(relay, IDLE).expect("relay lock").0;
+        let Some(at_ns) = relay.lines[k].peek().map(|q| q.publish_unix_ns) else {
+            relay = wake.wait_timeout(relay, IDLE).expect("relay lock").0;
             continue;
         };
         let now = clock.now_unix_ns();
         if now + HANDOVER_NS < at_ns {
             let wait = Duration::from_nanos(at_ns - now - HANDOVER_NS).min(IDLE);
-            relay = shared.wake.wait_timeout(relay, wait).expect("relay lock").0;
+            relay = wake.wait_timeout(relay, wait).expect("relay lock").0;
             continue;
         }
-        let (_, _, item) = relay.line.pop_due(f64::INFINITY).expect("non-empty");
+        // The head and whatever is due with it (or already overdue).
+        let until = at_ns.max(now) + BATCH_WINDOW_NS;
+        while relay.lines[k]
+            .peek()
+            .is_some_and(|q| q.publish_unix_ns <= until)
+        {
+            let (_, _, item) = relay.lines[k].pop_due(f64::INFINITY).expect("non-empty");
+            batch.push(item);
+        }
         drop(relay);
-        clock.sleep_until(item.publish_unix_ns);
-        publishers.put(&item.out_key, item.payload);
-        let published = clock.now_unix_ns();
+        for item in batch.drain(..) {
+            clock.sleep_until(item.publish_unix_ns);
+            publishers.put(&item.out_key, item.payload);
+            let published = clock.now_unix_ns();
+            if let Some(mut r) = item.record {
+                r.published_unix_ns = Some(published);
+                r.error_us = Some((published as f64 - item.publish_unix_ns as f64) * 1e-3);
+                done.push(Some(r));
+            } else {
+                done.push(None);
+            }
+        }
         relay = shared.relay.lock().expect("relay lock");
-        relay.log.copy_published(item.from);
-        if let Some(mut r) = item.record {
-            r.published_unix_ns = Some(published);
-            r.error_us = Some((published as f64 - item.publish_unix_ns as f64) * 1e-3);
-            relay.log.record(item.from, &r);
+        for r in done.drain(..) {
+            relay.log.copy_published(from);
+            if let Some(r) = r {
+                relay.log.record(from, &r);
+            }
         }
     }
 }
@@ -122,9 +156,12 @@ pub fn lockstep(shared: &Shared, session: &zenoh::Session, clock: &dyn Clock, fi
         if finished.raised() {
             return;
         }
+        // Both directions, in one order the arms cannot tell apart (each arm reads one).
         let mut items = Vec::new();
-        while let Some((_, _, item)) = relay.line.pop_due(f64::INFINITY) {
-            items.push(item);
+        for line in &mut relay.lines {
+            while let Some((_, _, item)) = line.pop_due(f64::INFINITY) {
+                items.push(item);
+            }
         }
         // Grants are computed under the same lock as the queue was drained: they cover
         // exactly the samples about to be published.

@@ -8,6 +8,14 @@ use crate::trajectory::TrajectoryRow;
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
+/// Largest distance from its offline twin accepted for a real-time distributed run in which
+/// some samples arrived after their due tick, m (`teleop run` and the tests judge by it). With
+/// none late, a real-time run must equal its twin bit for bit. Late samples come from the
+/// VM's stalls (up to 135 ms seen under a run's load) where the delay is shorter than the
+/// stall: measured up to 0.095 mm with 387 late samples, 0 with none. A one-tick slip of every
+/// master-to-slave sample moves the paper run by 0.23 mm, so this still catches it.
+pub const REAL_TIME_TOLERANCE_M: f64 = 1.5e-4;
+
 /// Length of the closing window over which steady-state figures are taken, s.
 pub const LAST_WINDOW_S: f64 = 5.0;
 
@@ -28,30 +36,63 @@ pub struct ErrorStats {
 
 /// Error statistics of samples `(t_s, e)` taken on a uniform grid of a run of `duration_s`.
 pub fn error_stats(samples: impl IntoIterator<Item = (f64, Vec2)>, duration_s: f64) -> ErrorStats {
-    let window_start_s = duration_s - LAST_WINDOW_S;
-    let (mut sum, mut n, mut max) = (0.0, 0usize, 0.0f64);
-    let (mut wsum, mut wn, mut wmax) = (0.0, 0usize, 0.0f64);
-    let mut last = Vec2::zeros();
+    let mut acc = ErrorAcc::new(duration_s);
     for (t, e) in samples {
-        let sq = e.norm_squared();
-        sum += sq;
-        n += 1;
-        max = max.max(sq.sqrt());
-        // A small tolerance keeps the row at exactly duration - 5 s in the window.
-        if t >= window_start_s - 1e-9 {
-            wsum += sq;
-            wn += 1;
-            wmax = wmax.max(sq.sqrt());
-        }
-        last = e;
+        acc.push(t, e);
     }
-    let rms = |s: f64, n: usize| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
-    ErrorStats {
-        rms_m: rms(sum, n),
-        max_m: max,
-        rms_last5s_m: rms(wsum, wn),
-        max_last5s_m: wmax,
-        final_m: [last[0], last[1]],
+    acc.stats()
+}
+
+/// [`error_stats`] one sample at a time.
+#[derive(Debug, Clone, Copy)]
+struct ErrorAcc {
+    window_start_s: f64,
+    sum: f64,
+    n: usize,
+    max: f64,
+    wsum: f64,
+    wn: usize,
+    wmax: f64,
+    last: Vec2,
+}
+
+impl ErrorAcc {
+    fn new(duration_s: f64) -> ErrorAcc {
+        ErrorAcc {
+            window_start_s: duration_s - LAST_WINDOW_S,
+            sum: 0.0,
+            n: 0,
+            max: 0.0,
+            wsum: 0.0,
+            wn: 0,
+            wmax: 0.0,
+            last: Vec2::zeros(),
+        }
+    }
+
+    fn push(&mut self, t: f64, e: Vec2) {
+        let sq = e.norm_squared();
+        self.sum += sq;
+        self.n += 1;
+        self.max = self.max.max(sq.sqrt());
+        // A small tolerance keeps the row at exactly duration - 5 s in the window.
+        if t >= self.window_start_s - 1e-9 {
+            self.wsum += sq;
+            self.wn += 1;
+            self.wmax = self.wmax.max(sq.sqrt());
+        }
+        self.last = e;
+    }
+
+    fn stats(&self) -> ErrorStats {
+        let rms = |s: f64, n: usize| if n == 0 { 0.0 } else { (s / n as f64).sqrt() };
+        ErrorStats {
+            rms_m: rms(self.sum, self.n),
+            max_m: self.max,
+            rms_last5s_m: rms(self.wsum, self.wn),
+            max_last5s_m: self.wmax,
+            final_m: [self.last[0], self.last[1]],
+        }
     }
 }
 
@@ -168,7 +209,8 @@ pub struct ContactFigures {
     pub force_tracking_rms_n: f64,
 }
 
-/// RMS of `|F_m(t) - F_e(t - Ts(t))|` over logged rows, N.
+/// RMS of `|F_m(t) - F_e(t - Ts(t))|` over logged rows, N: the definition, over all rows at
+/// once. Runs are judged by [`MetricsStream`], which is tested equal to it.
 pub fn force_tracking_rms_n(rows: &[TrajectoryRow], ts: &crate::delay::DelayProfile) -> f64 {
     if rows.is_empty() {
         return 0.0;
@@ -211,24 +253,116 @@ pub fn metrics_from_rows(
     rows: &[TrajectoryRow],
     contact: ContactStats,
 ) -> RunMetrics {
-    let d = scenario.duration_s;
-    let last = rows.last();
-    let arr = |v: Vec2| [v[0], v[1]];
-    RunMetrics {
-        contact: ContactFigures {
+    let mut m = MetricsStream::new(scenario);
+    for r in rows {
+        m.push(r);
+    }
+    m.finish(contact)
+}
+
+/// [`metrics_from_rows`] one row at a time, in memory bounded by the return delay: what a run
+/// of any length needs to be judged without keeping its rows. The figures are the same, bit
+/// for bit (the same sums in the same order; `F_e(t - Ts(t))` interpolated between the same two
+/// rows, which are kept back to `t - Ts_max`).
+pub struct MetricsStream {
+    tracking: ErrorAcc,
+    delayed: ErrorAcc,
+    ts: crate::delay::DelayProfile,
+    ts_max_s: f64,
+    /// The first row's `(t, F_e)`, and the rows back to `t - Ts_max` (and one before).
+    first_fe: Option<(f64, Vec2)>,
+    fe: std::collections::VecDeque<(f64, Vec2)>,
+    force_sum: f64,
+    rows: usize,
+    last: Option<TrajectoryRow>,
+    walls: usize,
+    condition: StabilityCondition,
+    a_true: [[f64; 2]; 2],
+}
+
+impl MetricsStream {
+    /// Figures of a run of `scenario`, empty.
+    pub fn new(scenario: &Scenario) -> MetricsStream {
+        let d = scenario.duration_s;
+        let arr = |v: Vec2| [v[0], v[1]];
+        MetricsStream {
+            tracking: ErrorAcc::new(d),
+            delayed: ErrorAcc::new(d),
+            ts: scenario.ts.clone(),
+            ts_max_s: scenario.ts.upper_bound_s(),
+            first_fe: None,
+            fe: std::collections::VecDeque::new(),
+            // `Sum for f64` starts at -0.0; so does this, so an all-zero run gives the same.
+            force_sum: -0.0,
+            rows: 0,
+            last: None,
             walls: scenario.environment.walls().len(),
-            stats: contact,
-            force_tracking_rms_n: force_tracking_rms_n(rows, &scenario.ts),
-        },
-        tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s)), d),
-        delayed_tracking: error_stats(rows.iter().map(|r| (r.t_s, r.x_m - r.x_s_at_master)), d),
-        stability_condition: StabilityCondition::of(scenario),
-        estimates: Estimates {
-            slave_a_hat_final: last.map(|r| arr(r.a_hat_s)).unwrap_or_default(),
-            slave_a_true: arr(scenario.slave.arm.gravity_params()),
-            master_a_hat_final: last.map(|r| arr(r.a_hat_m)).unwrap_or_default(),
-            master_a_true: arr(scenario.master.arm.gravity_params()),
-        },
+            condition: StabilityCondition::of(scenario),
+            a_true: [
+                arr(scenario.slave.arm.gravity_params()),
+                arr(scenario.master.arm.gravity_params()),
+            ],
+        }
+    }
+
+    /// The next logged row (rows come in time order).
+    pub fn push(&mut self, r: &TrajectoryRow) {
+        self.tracking.push(r.t_s, r.x_m - r.x_s);
+        self.delayed.push(r.t_s, r.x_m - r.x_s_at_master);
+        self.first_fe.get_or_insert((r.t_s, r.f_e));
+        self.fe.push_back((r.t_s, r.f_e));
+        // Drop what no query can reach any more: a query at or after this row looks back
+        // to no earlier than `t - Ts_max`; keep the last row at or before that.
+        let oldest_needed_s = r.t_s - self.ts_max_s;
+        while self.fe.len() > 2 && self.fe[1].0 <= oldest_needed_s {
+            self.fe.pop_front();
+        }
+        let fe = self.fe_at(r.t_s - self.ts.delay_s(r.t_s));
+        self.force_sum += (r.f_m - fe).norm_squared();
+        self.rows += 1;
+        self.last = Some(*r);
+    }
+
+    /// `F_e(t)` as [`force_tracking_rms_n`] interpolates it, from the rows so far (the query
+    /// is never after the newest row).
+    fn fe_at(&self, t: f64) -> Vec2 {
+        let (t0, fe0) = self.first_fe.expect("a row was pushed");
+        if t <= t0 {
+            return if t < 0.0 { Vec2::zeros() } else { fe0 };
+        }
+        let i = self.fe.partition_point(|(ti, _)| *ti <= t);
+        if i >= self.fe.len() {
+            return self.fe[self.fe.len() - 1].1;
+        }
+        // `i >= 1`: the oldest kept row is at or before every query after the first row.
+        let ((ta, fa), (tb, fb)) = (self.fe[i.max(1) - 1], self.fe[i]);
+        fa + (fb - fa) * ((t - ta) / (tb - ta))
+    }
+
+    /// The figures, with the slave's contact statistics.
+    pub fn finish(self, contact: ContactStats) -> RunMetrics {
+        let arr = |v: Vec2| [v[0], v[1]];
+        let last = self.last.as_ref();
+        RunMetrics {
+            contact: ContactFigures {
+                walls: self.walls,
+                stats: contact,
+                force_tracking_rms_n: if self.rows == 0 {
+                    0.0
+                } else {
+                    (self.force_sum / self.rows as f64).sqrt()
+                },
+            },
+            tracking: self.tracking.stats(),
+            delayed_tracking: self.delayed.stats(),
+            stability_condition: self.condition,
+            estimates: Estimates {
+                slave_a_hat_final: last.map(|r| arr(r.a_hat_s)).unwrap_or_default(),
+                slave_a_true: self.a_true[0],
+                master_a_hat_final: last.map(|r| arr(r.a_hat_m)).unwrap_or_default(),
+                master_a_true: self.a_true[1],
+            },
+        }
     }
 }
 

@@ -320,3 +320,46 @@ fn slave_passes_through_the_singularity_and_stays_finite() {
     );
     assert!(out.rows.iter().all(|r| r.x_s.iter().all(|v| v.is_finite())));
 }
+
+/// The streamed figures (what `teleop sim` keeps instead of the rows) equal the ones computed
+/// from all rows at once, bit for bit, on a run with contact (`F_e` is not zero, so the
+/// interpolation of `F_e(t - Ts(t))` between kept rows is exercised) and on the paper run; the
+/// force figure also equals its definition over the whole slice.
+#[test]
+fn streamed_metrics_equal_the_metrics_of_all_rows() {
+    use common::metrics::{force_tracking_rms_n, metrics_from_rows, MetricsStream};
+    let contact = Scenario::from_toml_str(
+        include_str!("../../scenarios/contact.toml"),
+        &["run.log_every=3".to_string()],
+    )
+    .unwrap();
+    for sc in [contact, Scenario::paper()] {
+        let out = simulate(&sc, DelayModel::Continuous).unwrap();
+        let mut stream = MetricsStream::new(&sc);
+        for r in &out.rows {
+            stream.push(r);
+        }
+        let contact_stats = out.metrics.contact.stats;
+        let streamed = stream.finish(contact_stats);
+        assert_eq!(streamed, metrics_from_rows(&sc, &out.rows, contact_stats));
+        assert_eq!(streamed, out.metrics);
+        // Independently of the accumulator: the tracking figures over the whole slice.
+        let sq: Vec<f64> = out
+            .rows
+            .iter()
+            .map(|r| (r.x_m - r.x_s).norm_squared())
+            .collect();
+        let rms = (sq.iter().fold(0.0, |a, b| a + b) / sq.len() as f64).sqrt();
+        let max = sq.iter().fold(0.0f64, |a, b| a.max(b.sqrt()));
+        assert_eq!(streamed.tracking.rms_m.to_bits(), rms.to_bits());
+        assert_eq!(streamed.tracking.max_m.to_bits(), max.to_bits());
+        let whole = force_tracking_rms_n(&out.rows, &sc.ts);
+        assert_eq!(
+            streamed.contact.force_tracking_rms_n.to_bits(),
+            whole.to_bits()
+        );
+        if sc.name == "contact" {
+            assert!(whole > 0.1, "contact run: force tracking {whole} N");
+        }
+    }
+}

@@ -13,7 +13,7 @@ use crate::node::{NodeArgs, StopFlag};
 use crate::secure::Identity;
 use crate::session::{self, Keys, DEFAULT_ENDPOINT};
 use crate::start;
-use crate::stats::{spread, Spread};
+use crate::stats::Spread;
 use crate::wire::{encode, ClockMode, LogLevel, StateMsg, TelemetryItem, TelemetryMsg};
 use anyhow::{bail, Context, Result};
 use common::channel::ChannelModel;
@@ -213,6 +213,9 @@ pub struct ArmReport {
     pub telemetry_dropped: u64,
     /// CPU time of the process, s (user + system).
     pub cpu_time_s: f64,
+    /// Peak resident memory of the process, MB.
+    #[serde(default)]
+    pub peak_rss_mb: f64,
     /// Outages of the input.
     pub link: common::link::OutageStats,
     /// Ticks at which the law asked for more than `tau_max_nm`.
@@ -406,8 +409,10 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
 
     let mut arm = ArmLoop::new(&sc, side);
     let dt_ns = (sc.dt_s * 1e9).round() as u64;
-    let mut rows = Vec::with_capacity((sc.steps / sc.log_every + 2) as usize);
-    let mut lateness_us = Vec::with_capacity(sc.steps as usize);
+    // Rows go to `<side>.csv` as they are logged, on a writer thread (no file I/O in the
+    // loop); lateness into a bounded histogram: memory does not grow with the run.
+    let rows = RowWriter::start(&args.out.join(format!("{}.csv", side.name())))?;
+    let mut lateness_us = crate::stats::TimingSeries::new();
     let mut late_ticks = 0u64;
     let mut published = 0u64;
     let mut send_overflow = 0u64;
@@ -493,7 +498,7 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
             rows.push(row);
         }
         if i < sc.steps {
-            lateness_us.push(lateness_ns as f64 * 1e-3);
+            lateness_us.record_us(lateness_ns as f64 * 1e-3);
             if lateness_ns > LATE_THRESHOLD_NS {
                 late_ticks += 1;
             }
@@ -536,18 +541,19 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         timing: Timing {
             ticks,
             late_ticks,
-            lateness_us: spread(&mut lateness_us),
+            lateness_us: lateness_us.spread(),
         },
         inbox: inbox.lock().expect("inbox lock").report(),
         published,
         send_overflow,
         telemetry_dropped,
         cpu_time_s: crate::stats::cpu_time_s(),
+        peak_rss_mb: crate::stats::peak_rss_mb(),
         link: arm.link_stats(sc.duration_s.min(ticks as f64 * sc.dt_s)),
         saturated_ticks: arm.saturated_ticks(),
         contact: arm.contact(),
     };
-    crate::files::write_csv(&args.out.join(format!("{}.csv", side.name())), &rows)?;
+    rows.finish()?;
     crate::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;
     drop(_sub);
     session::close_within(session, session::CLOSE_WITHIN);
@@ -566,4 +572,53 @@ pub fn run(side: Side, args: NodeArgs) -> Result<()> {
         bail!(r);
     }
     Ok(())
+}
+
+/// `<side>.csv`, written as rows are logged by a thread of its own: the loop hands each row
+/// over a bounded queue and never touches the file. If the disk falls behind by the whole
+/// queue, the loop waits (no row is dropped: the file is the run's record) and the wait shows
+/// in its lateness.
+struct RowWriter {
+    tx: Option<std::sync::mpsc::SyncSender<ArmRow>>,
+    thread: Option<std::thread::JoinHandle<Result<()>>>,
+}
+
+/// Rows the writer thread may be behind by.
+const ROW_QUEUE: usize = 4096;
+
+impl RowWriter {
+    fn start(path: &std::path::Path) -> Result<RowWriter> {
+        let mut csv = crate::files::CsvWriter::<ArmRow>::create(path)?;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<ArmRow>(ROW_QUEUE);
+        let thread =
+            std::thread::Builder::new()
+                .name("rows".into())
+                .spawn(move || -> Result<()> {
+                    for row in rx {
+                        csv.write(&row)?;
+                    }
+                    csv.flush()
+                })?;
+        Ok(RowWriter {
+            tx: Some(tx),
+            thread: Some(thread),
+        })
+    }
+
+    fn push(&self, row: ArmRow) {
+        // A writer that failed has ended; its error is reported by `finish`.
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(row);
+        }
+    }
+
+    /// Close the queue, wait for the file, and say if it could not be written.
+    fn finish(mut self) -> Result<()> {
+        self.tx = None;
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => bail!("the row writer thread panicked"),
+            None => Ok(()),
+        }
+    }
 }

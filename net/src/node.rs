@@ -52,7 +52,16 @@ pub struct NodeArgs {
     /// Channel emulator: write no `run.mcap` (the capacity benchmark's synthetic streams).
     #[arg(long)]
     pub no_record: bool,
+    /// Channel emulator: serve several sessions (teleoperation pairs) at once instead of
+    /// `--session`, comma-separated, each `NAME` (its files in `--out/NAME`) or `NAME=DIR`.
+    /// Each has its own channel models, schedulers, start and files; they share the process
+    /// and its Zenoh session.
+    #[arg(long, value_name = "LIST")]
+    pub sessions: Option<String>,
 }
+
+/// Most sessions one channel emulator serves (each has three threads of its own).
+pub const MAX_SESSIONS: usize = 64;
 
 /// Default of `--relay-lead-s`: above the longest stalls seen on this kind of machine (the
 /// virtual CPUs stop for up to 60 ms with nothing running, 135 ms with a run's three
@@ -60,6 +69,36 @@ pub struct NodeArgs {
 pub const DEFAULT_RELAY_LEAD_S: f64 = 0.25;
 
 impl NodeArgs {
+    /// The sessions to serve with their folders: `--sessions`, or `--session` in `--out`.
+    /// Exit 2 naming the entry for an empty, repeated or invalid name, or too many.
+    pub fn session_dirs(&self) -> Result<Vec<(String, PathBuf)>> {
+        let Some(list) = &self.sessions else {
+            return Ok(vec![(self.session.clone(), self.out.clone())]);
+        };
+        let bad = |why: String| -> anyhow::Error { crate::exit::BadInput(why).into() };
+        let mut v: Vec<(String, PathBuf)> = Vec::new();
+        for entry in list.split(',') {
+            let (name, dir) = match entry.split_once('=') {
+                Some((n, d)) if !d.is_empty() => (n.trim(), PathBuf::from(d)),
+                Some(_) => return Err(bad(format!("--sessions: {entry:?} has an empty folder"))),
+                None => (entry.trim(), self.out.join(entry.trim())),
+            };
+            crate::session::Keys::new(name)
+                .map_err(|e| bad(format!("--sessions: {entry:?}: {e:#}")))?;
+            if v.iter().any(|(n, _)| n == name) {
+                return Err(bad(format!("--sessions: {name:?} is given twice")));
+            }
+            v.push((name.to_string(), dir));
+        }
+        if v.len() > MAX_SESSIONS {
+            return Err(bad(format!(
+                "--sessions: {} sessions, more than the {MAX_SESSIONS} one emulator serves",
+                v.len()
+            )));
+        }
+        Ok(v)
+    }
+
     /// Check the numeric flags (exit 2 naming the flag).
     pub fn check(&self) -> Result<()> {
         for (name, v) in [
@@ -70,6 +109,7 @@ impl NodeArgs {
                 return Err(crate::exit::BadInput(format!("{name}: must be > 0, got {v}")).into());
             }
         }
+        self.session_dirs()?;
         if !(self.relay_lead_s.is_finite() && (0.0..=10.0).contains(&self.relay_lead_s)) {
             return Err(crate::exit::BadInput(format!(
                 "--relay-lead-s: must be in [0, 10], got {}",

@@ -35,6 +35,109 @@ pub fn spread(values: &mut [f64]) -> Spread {
     }
 }
 
+/// Percentiles of a timing series of any length in bounded memory: count, smallest and largest
+/// exactly, p01, p50 and p99 from an HDR histogram of nanoseconds at 3 significant digits
+/// (each within 0.1 % of the exact nearest-rank value, or 1 ns). A run's arm records one value
+/// per tick, the emulator one per sample: a `Vec` of them grew with the run's length.
+pub struct TimingSeries {
+    hist: hdrhistogram::Histogram<u64>,
+    min: f64,
+    max: f64,
+}
+
+impl Default for TimingSeries {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl TimingSeries {
+    /// An empty series.
+    pub fn new() -> TimingSeries {
+        TimingSeries {
+            // 3 significant digits, growing as larger values come (a few tens of KiB for a
+            // range of 1 ns to an hour).
+            hist: hdrhistogram::Histogram::new(3).expect("3 significant digits are supported"),
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Add a value, us. Negative values count as 0 in the percentiles (the smallest value
+    /// stays exact); a value that is not finite is not recorded.
+    pub fn record_us(&mut self, v_us: f64) {
+        if !v_us.is_finite() {
+            return;
+        }
+        self.min = self.min.min(v_us);
+        self.max = self.max.max(v_us);
+        let ns = (v_us * 1e3).round().clamp(0.0, 1e15) as u64;
+        // Auto-resizing: recording cannot fail for values in range.
+        let _ = self.hist.record(ns);
+    }
+
+    /// How many values.
+    pub fn len(&self) -> u64 {
+        self.hist.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.hist.is_empty()
+    }
+
+    /// The percentiles, us (zeros when empty).
+    pub fn spread(&self) -> Spread {
+        if self.hist.is_empty() {
+            return Spread::default();
+        }
+        // Nearest rank, as [`spread`]: the bucket of the value at rank ceil(q n), reported as
+        // its lowest equivalent value, clamped to the exact extremes.
+        let q = |p: f64| {
+            let v = self.hist.value_at_quantile(p);
+            (self.hist.lowest_equivalent(v) as f64 * 1e-3).clamp(self.min.max(0.0), self.max)
+        };
+        Spread {
+            p01: q(0.01),
+            p50: q(0.50),
+            p99: q(0.99),
+            max: self.max,
+            min_value: self.min,
+        }
+    }
+}
+
+/// Peak resident memory of this process so far, MB (10^6 bytes; `getrusage`'s `ru_maxrss`).
+pub fn peak_rss_mb() -> f64 {
+    // SAFETY: getrusage fills the struct we pass and nothing else.
+    unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) != 0 {
+            return 0.0;
+        }
+        // Linux reports kilobytes (KiB).
+        ru.ru_maxrss as f64 * 1024.0 * 1e-6
+    }
+}
+
+/// Wait for `child` and return its exit status and its own peak resident memory, MB.
+pub fn wait_with_peak_rss(child: &mut std::process::Child) -> std::io::Result<(i32, f64)> {
+    let mut status = 0;
+    // SAFETY: wait4 on our own child's pid, filling the two out-parameters we pass.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let pid = child.id() as libc::pid_t;
+    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
+    if r != pid {
+        return Err(std::io::Error::last_os_error());
+    }
+    let code = if libc::WIFEXITED(status) {
+        libc::WEXITSTATUS(status)
+    } else {
+        -1
+    };
+    Ok((code, ru.ru_maxrss as f64 * 1024.0 * 1e-6))
+}
+
 /// CPU time of this process so far (user + system), s.
 pub fn cpu_time_s() -> f64 {
     // SAFETY: getrusage fills the struct we pass and nothing else.
@@ -58,5 +161,35 @@ mod tests {
         let s = spread(&mut v);
         assert_eq!((s.p50, s.p99, s.max), (50.0, 99.0, 100.0));
         assert_eq!(spread(&mut []), Spread::default());
+    }
+
+    #[test]
+    fn a_timing_series_agrees_with_the_exact_percentiles_to_a_tenth_of_a_percent() {
+        // Lateness-like values: most small, a long tail, from 0.3 us to 40 ms.
+        let mut x = 12345u64;
+        let mut values = Vec::new();
+        let mut series = TimingSeries::new();
+        for _ in 0..200_000 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let v = 0.3 * (1.0 / (1.0 - u * 0.99999)).powf(1.6);
+            values.push(v);
+            series.record_us(v);
+        }
+        let exact = spread(&mut values);
+        let approx = series.spread();
+        assert_eq!(series.len(), 200_000);
+        assert_eq!((approx.max, approx.min_value), (exact.max, exact.min_value));
+        for (a, e) in [
+            (approx.p01, exact.p01),
+            (approx.p50, exact.p50),
+            (approx.p99, exact.p99),
+        ] {
+            // 3 significant digits: within 0.1 % (or 1 ns of rounding).
+            assert!((a - e).abs() <= e * 1e-3 + 1e-3, "{a} vs exact {e}");
+        }
+        assert_eq!(TimingSeries::new().spread(), Spread::default());
     }
 }

@@ -14,6 +14,8 @@ pub struct RecordingSink {
     pub collect: Collect,
     /// Keep the channel records in `collect` (off when the caller streams them elsewhere).
     pub keep_channel: bool,
+    /// Keep the rows in `collect` (off when the caller streams them elsewhere).
+    pub keep_rows: bool,
     recorder: Recorder,
     sides_seen: bool,
     error: Option<McapError>,
@@ -25,6 +27,7 @@ impl RecordingSink {
         RecordingSink {
             collect: Collect::default(),
             keep_channel: true,
+            keep_rows: true,
             recorder,
             sides_seen: false,
             error: None,
@@ -57,7 +60,9 @@ impl RecordingSink {
 
 impl Sink for RecordingSink {
     fn row(&mut self, row: &TrajectoryRow) {
-        self.collect.row(row);
+        if self.keep_rows {
+            self.collect.row(row);
+        }
         if !self.sides_seen && self.error.is_none() {
             let r = self.recorder.trajectory_row(row);
             self.keep(r);

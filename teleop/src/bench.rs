@@ -61,11 +61,15 @@ pub enum Which {
     /// Channel emulator accuracy and capacity.
     Channel {
         /// Stream counts to try, comma-separated.
-        #[arg(long, default_value = "2,10,50,100")]
+        #[arg(long, default_value = "2,10,50,100,200")]
         streams: String,
         /// Length of each case, s.
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
+        /// Also write the figures as JSON (per stream count: emulator error p50, p99, max in
+        /// us, delivered, sent), to compare from run to run.
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
     },
     /// Tick lateness with and without the live view and a connected client (each case is a
     /// `teleop run`).
@@ -76,6 +80,15 @@ pub enum Which {
         /// Runs per case (the cases alternate).
         #[arg(long, default_value_t = 3)]
         runs: usize,
+    },
+    /// Peak memory of offline and real-time runs of growing length (it should not grow).
+    Memory {
+        /// Offline run lengths, s, comma-separated (`teleop sim`, continuous model).
+        #[arg(long, default_value = "3600,86400")]
+        offline_s: String,
+        /// Real-time run lengths, s, comma-separated (`teleop run`).
+        #[arg(long, default_value = "30,300")]
+        realtime_s: String,
     },
     /// All of them, then write the report.
     All {
@@ -99,9 +112,36 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Which::Live { seconds, runs } => {
             println!("{}", bench_live(seconds, runs)?);
         }
-        Which::Channel { streams, seconds } => {
+        Which::Memory {
+            offline_s,
+            realtime_s,
+        } => {
+            let (a, b) = (parse_lengths(&offline_s)?, parse_lengths(&realtime_s)?);
+            println!("{}", bench_memory(&a, &b)?);
+        }
+        Which::Channel {
+            streams,
+            seconds,
+            json,
+        } => {
             let counts = parse_counts(&streams)?;
-            println!("{}", bench_channel(&counts, seconds)?);
+            if !(seconds > 0.0 && seconds <= 3600.0) {
+                return Err(net::exit::BadInput(format!(
+                    "--seconds {seconds}: expected a length in (0, 3600] s"
+                ))
+                .into());
+            }
+            // Refuse an unwritable file before minutes of measuring, not after.
+            if let Some(path) = &json {
+                std::fs::write(path, b"")
+                    .map_err(|e| net::exit::BadInput(format!("--json {}: {e}", path.display())))?;
+            }
+            let (md, cases) = bench_channel(&counts, seconds)?;
+            println!("{md}");
+            if let Some(path) = &json {
+                net::files::write_json(path, &ChannelBenchJson { seconds, cases })?;
+                println!("wrote {}", path.display());
+            }
         }
         Which::All { write } => {
             let mut md = String::new();
@@ -111,14 +151,124 @@ pub fn run(args: BenchArgs) -> Result<()> {
             md += &bench_sim(50)?;
             md += &bench_loop(10.0)?;
             md += &bench_lockstep(5)?;
-            md += &bench_channel(&[2, 10, 50, 100], 5.0)?;
+            md += &bench_channel(&[2, 10, 50, 100, 200], 5.0)?.0;
             md += &bench_live(10.0, 3)?;
+            md += &bench_memory(&[3600.0, 86400.0], &[30.0, 300.0])?;
             md += ANALYSIS;
             std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
             println!("{md}\nwrote {}", write.display());
         }
     }
     Ok(())
+}
+
+fn parse_lengths(s: &str) -> Result<Vec<f64>> {
+    if s.trim().is_empty() {
+        return Ok(Vec::new());
+    }
+    s.split(',')
+        .map(|c| {
+            c.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|d| *d > 0.0 && *d <= 1e5)
+                .ok_or_else(|| {
+                    net::exit::BadInput(format!(
+                        "{s:?}: expected run lengths in (0, 100000] s separated by commas"
+                    ))
+                    .into()
+                })
+        })
+        .collect()
+}
+
+/// Peak resident memory of `teleop sim` runs (each a child process, its own peak from
+/// `wait4`) and of `teleop run`s (each program's own peak, from its JSON report) of the
+/// given lengths. Rows are logged every 100 ticks offline (864 001 rows a simulated day) and
+/// every 10 in real time (the paper's default).
+fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
+    let mut md = String::from(
+        "## 6. Memory: bounded by the delays, not the run's length
+
+",
+    );
+    let _ = writeln!(md, "Goal: peak memory independent of a run's duration. Offline: `teleop sim --no-plots --set run.duration_s=D --set run.log_every=100` (the continuous model; `trajectory.csv` and `run.mcap` written as it goes), its peak resident set from `wait4`. Real time: `teleop run --no-plots --set run.duration_s=D`, each program's own peak (`peak_rss_mb` in `master.json`, `slave.json`, `channel.json`).
+");
+    let _ = writeln!(md, "| run | simulated length | logged rows | peak memory (MB) | files written (MB) | wall time (s) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let dir_size_mb = |dir: &std::path::Path| -> f64 {
+        std::fs::read_dir(dir)
+            .map(|it| {
+                it.filter_map(|e| e.ok()?.metadata().ok())
+                    .map(|m| m.len() as f64)
+                    .sum::<f64>()
+            })
+            .unwrap_or(0.0)
+            * 1e-6
+    };
+    for &d in offline_s {
+        let dir = std::env::temp_dir().join(format!("teleop-bench-mem-{}-{d}", std::process::id()));
+        let started = Instant::now();
+        let mut child = Command::new(std::env::current_exe()?)
+            .args(["sim", "--no-plots", "--set"])
+            .arg(format!("run.duration_s={d:?}"))
+            .args(["--set", "run.log_every=100", "--out"])
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()?;
+        let (code, peak) = net::stats::wait_with_peak_rss(&mut child)?;
+        let wall = started.elapsed().as_secs_f64();
+        anyhow::ensure!(code == 0, "teleop sim of {d} s exited with {code}");
+        let rows = (d * 1000.0 / 100.0).round() as u64 + 1;
+        let _ = writeln!(
+            md,
+            "| `teleop sim` | {} | {rows} | {peak:.1} | {:.0} | {wall:.1} |",
+            human_s(d),
+            dir_size_mb(&dir)
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    for &d in realtime_s {
+        let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={d:?}")])?;
+        let rows = sc.steps / sc.log_every + 1;
+        let loaded = LoadedScenario::new(sc, "bench".into());
+        let dir =
+            std::env::temp_dir().join(format!("teleop-bench-memrt-{}-{d}", std::process::id()));
+        let launch = run::Launch::new(&loaded.scenario, run::fresh_session());
+        let started = Instant::now();
+        let s = run::run_to_dir(&loaded, &dir, &launch)?;
+        let wall = started.elapsed().as_secs_f64();
+        let peak = |file: &str| -> f64 {
+            net::files::read_json::<serde_json::Value>(&dir.join(file))
+                .ok()
+                .and_then(|v| v["peak_rss_mb"].as_f64())
+                .unwrap_or(f64::NAN)
+        };
+        let _ = writeln!(
+            md,
+            "| `teleop run`: master / slave / emulator | {} | {rows} | {:.1} / {:.1} / {:.1} | {:.0} | {wall:.1}{} |",
+            human_s(d),
+            peak("master.json"),
+            peak("slave.json"),
+            peak("channel.json"),
+            dir_size_mb(&dir),
+            if s.head.completed { "" } else { " (did not complete)" }
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let _ = writeln!(md, "\nCommand: `teleop bench memory` (`--offline-s 3600,86400 --realtime-s 30,300` by default; the 1 h real-time figure: `--offline-s '' --realtime-s 3600`).\n");
+    Ok(md)
+}
+
+fn human_s(d: f64) -> String {
+    if d >= 3600.0 {
+        format!("{} h", d / 3600.0)
+    } else if d >= 60.0 {
+        format!("{} min", d / 60.0)
+    } else {
+        format!("{d} s")
+    }
 }
 
 fn parse_counts(s: &str) -> Result<Vec<usize>> {
@@ -591,13 +741,47 @@ struct LoadResult {
     emulator_cpu_pct: f64,
 }
 
+/// The load test's constant delay, s.
+const LOAD_DELAY_S: f64 = 0.5;
+
+/// One case of `teleop bench channel --json`.
+#[derive(Debug, serde::Serialize)]
+struct ChannelCase {
+    streams: usize,
+    /// Samples the generator published.
+    sent: usize,
+    /// Samples that came back.
+    delivered: usize,
+    /// Publication time minus its instant (`due - lead`), us.
+    emulator_error_us: Spread,
+    /// The generator's arrival time minus that instant, us.
+    end_to_end_us: Spread,
+    emulator_cpu_pct: f64,
+    /// The emulator finished normally (it kept up).
+    completed: bool,
+    /// Samples still queued when it stopped.
+    pending: u64,
+    /// Why the case failed, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+/// `teleop bench channel --json FILE`.
+#[derive(Debug, serde::Serialize)]
+struct ChannelBenchJson {
+    seconds: f64,
+    cases: Vec<ChannelCase>,
+}
+
 fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
-    // A constant 100 ms delay in both directions: the figures are about the relay, not the
-    // profile.
+    // A constant 500 ms delay in both directions: the figures are about the relay, not the
+    // profile. It is longer than the relay's lead (0.25 s), so every sample is held and
+    // published at its instant `due - lead` (with a delay shorter than the lead it would go
+    // out as it arrives, and the timing would not be exercised).
     let sets = vec![
         format!("run.duration_s={seconds:?}"),
-        "delay.master_to_slave={kind=\"constant\", delay_s=0.1}".to_string(),
-        "delay.slave_to_master={kind=\"constant\", delay_s=0.1}".to_string(),
+        format!("delay.master_to_slave={{kind=\"constant\", delay_s={LOAD_DELAY_S:?}}}"),
+        format!("delay.slave_to_master={{kind=\"constant\", delay_s={LOAD_DELAY_S:?}}}"),
     ];
     let sc = Scenario::from_toml_str(PAPER_TOML, &sets)?;
     let loaded = LoadedScenario::new(sc.clone(), "bench".into());
@@ -663,9 +847,11 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
         let publishers: Vec<_> = (0..n)
             .map(|i| {
                 let side = if i % 2 == 0 { "master" } else { "slave" };
+                // Not express: the generator stands for many arms, each sending one sample
+                // per tick; one thread sending them unbatched would measure the generator.
                 session_z
                     .declare_publisher(format!("{}/{side}-{i}/state", keys.root()))
-                    .express(true)
+                    .express(false)
                     .congestion_control(CongestionControl::Block)
                     .priority(Priority::RealTime)
                     .wait()
@@ -742,11 +928,12 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     Ok(r)
 }
 
-fn bench_channel(counts: &[usize], seconds: f64) -> Result<String> {
+fn bench_channel(counts: &[usize], seconds: f64) -> Result<(String, Vec<ChannelCase>)> {
     let mut md = String::from("## 4. Channel emulator: accuracy and capacity\n\n");
-    let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread) publishes N synthetic 1 kHz streams through one emulator process with a 100 ms delay and receives them back; the emulator's error is its publication time minus the due time, the end-to-end error is the generator's arrival time minus the due time. {seconds} s per case.\n");
+    let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread, sharing the two cores with the emulator) publishes N synthetic 1 kHz streams through one emulator process with a {:.0} ms delay and receives them back; the emulator's error is its publication time minus the sample's instant (due time minus the 250 ms lead), the end-to-end error is the generator's arrival time minus that instant. {seconds} s per case.\n", LOAD_DELAY_S * 1e3);
     let _ = writeln!(md, "| streams | samples/s in | emulator error p50 / p99 / max (us) | end-to-end p50 / p99 / max (us) | delivered | emulator CPU (% of a core) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let mut cases = Vec::new();
     for &n in counts {
         match load_case(n, seconds) {
             Ok(r) => {
@@ -760,17 +947,44 @@ fn bench_channel(counts: &[usize], seconds: f64) -> Result<String> {
                     if r.completed { String::new() } else { format!(" (overloaded: {} still queued when it gave up)", r.pending) },
                     r.emulator_cpu_pct
                 );
+                cases.push(ChannelCase {
+                    streams: n,
+                    sent: r.expected,
+                    delivered: r.received,
+                    emulator_error_us: r.emulator,
+                    end_to_end_us: r.e2e,
+                    emulator_cpu_pct: r.emulator_cpu_pct,
+                    completed: r.completed,
+                    pending: r.pending,
+                    error: None,
+                });
             }
             Err(e) => {
                 let _ = writeln!(md, "| {n} | {} | failed: {e:#} | | | |", n * 1000);
+                cases.push(ChannelCase {
+                    streams: n,
+                    sent: 0,
+                    delivered: 0,
+                    emulator_error_us: Spread::default(),
+                    end_to_end_us: Spread::default(),
+                    emulator_cpu_pct: 0.0,
+                    completed: false,
+                    pending: 0,
+                    error: Some(format!("{e:#}")),
+                });
             }
         }
     }
     let _ = writeln!(
         md,
-        "\nCommand: `teleop bench channel --streams 2,10,50,100`.\n"
+        "\nCommand: `teleop bench channel --streams {} --json channel-bench.json`.\n",
+        counts
+            .iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
     );
-    Ok(md)
+    Ok((md, cases))
 }
 
 /// Where the time goes: what the profiles showed when the goals were not met. The profiles are

@@ -3,8 +3,8 @@
 use crate::output::{self, Provenance, SimSummary};
 use crate::trajectory;
 use anyhow::{Context, Result};
-use common::metrics::metrics_from_rows;
-use common::sim::{simulate_into, DelayModel, SimOutput};
+use common::metrics::MetricsStream;
+use common::sim::{simulate_into, DelayModel};
 use net::exit::BadInput;
 use net::scenario_args::{LoadedScenario, ScenarioArgs};
 use std::path::{Path, PathBuf};
@@ -84,10 +84,13 @@ pub fn run(args: SimArgs) -> Result<()> {
     Ok(())
 }
 
-/// The sink of `teleop sim`: rows to the recorder (and kept for the figures), each sample's
-/// record to `channel.csv` as it is decided.
+/// The sink of `teleop sim`: each row to `trajectory.csv`, the recorder and the figures, each
+/// sample's record to `channel.csv`, as they are produced. Nothing is kept: memory does not
+/// grow with the run's length.
 struct SimSink {
     record: telemetry::RecordingSink,
+    trajectory: trajectory::Writer,
+    metrics: MetricsStream,
     channel: Option<net::files::CsvWriter<common::channel::ChannelRecord>>,
     error: Option<anyhow::Error>,
 }
@@ -95,6 +98,12 @@ struct SimSink {
 impl common::sim::Sink for SimSink {
     fn row(&mut self, row: &common::sim::TrajectoryRow) {
         self.record.row(row);
+        self.metrics.push(row);
+        if self.error.is_none() {
+            if let Err(e) = self.trajectory.write(row) {
+                self.error = Some(e);
+            }
+        }
     }
     fn channel(&mut self, record: common::channel::ChannelRecord) {
         if let (Some(csv), None) = (&mut self.channel, &self.error) {
@@ -118,7 +127,7 @@ pub fn simulate_to_dir(
     let sc = &loaded.scenario;
     output::prepare_dir(dir, loaded)?;
     let started = Instant::now();
-    // `run.mcap` is written as the run goes (the rows still go to the CSV at the end).
+    // `run.mcap`, `trajectory.csv` and `channel.csv` are written as the run goes.
     let info = telemetry::RunInfo {
         kind: "sim".into(),
         clock: "offline".into(),
@@ -131,6 +140,8 @@ pub fn simulate_to_dir(
     let channel_csv = dir.join("channel.csv");
     let mut sink = SimSink {
         record: telemetry::RecordingSink::new(recorder),
+        trajectory: trajectory::Writer::create(&dir.join("trajectory.csv"))?,
+        metrics: MetricsStream::new(sc),
         channel: match model {
             DelayModel::Sampled => Some(net::files::CsvWriter::create(&channel_csv)?),
             DelayModel::Continuous => None,
@@ -138,6 +149,7 @@ pub fn simulate_to_dir(
         error: None,
     };
     sink.record.keep_channel = false;
+    sink.record.keep_rows = false;
     sink.record.log(
         0.0,
         telemetry::LogLevel::Info,
@@ -158,16 +170,11 @@ pub fn simulate_to_dir(
     if let Some(mut csv) = sink.channel {
         csv.flush()?;
     }
-    let (collect, recorded) = sink.record.finish();
+    sink.trajectory.finish()?;
+    let metrics = sink.metrics.finish(contact);
+    let (_, recorded) = sink.record.finish();
     recorded?;
-    let out = SimOutput {
-        metrics: metrics_from_rows(sc, &collect.rows, contact),
-        rows: collect.rows,
-        channel: collect.channel,
-        faults,
-    };
     let wall_time_s = started.elapsed().as_secs_f64();
-    trajectory::write(&dir.join("trajectory.csv"), &out.rows)?;
     // The sampled model decides every sample's fate as the channel emulator does: the same
     // `channel.csv` model columns as a distributed run of the scenario (written above).
     if model == DelayModel::Continuous && channel_csv.exists() {
@@ -176,8 +183,8 @@ pub fn simulate_to_dir(
     }
     let summary = SimSummary {
         head: output::SummaryHead::of(sc, "sim", model, true),
-        metrics: out.metrics,
-        faults: out.faults,
+        metrics,
+        faults,
         wall_time_s,
         provenance: Provenance::of(loaded),
     };

@@ -52,20 +52,51 @@ pub fn fields(r: &TrajectoryRow) -> [f64; 30] {
     ]
 }
 
+/// `trajectory.csv` written a row at a time (a run of any length in bounded memory).
+pub struct Writer {
+    csv: csv::Writer<std::fs::File>,
+    path: std::path::PathBuf,
+    buf: Vec<String>,
+}
+
+impl Writer {
+    /// Create `path` with its header.
+    pub fn create(path: &Path) -> Result<Writer> {
+        let mut csv =
+            csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
+        csv.write_record(COLUMNS)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(Writer {
+            csv,
+            path: path.to_path_buf(),
+            buf: Vec::with_capacity(COLUMNS.len()),
+        })
+    }
+
+    /// Append a row.
+    pub fn write(&mut self, r: &TrajectoryRow) -> Result<()> {
+        self.buf.clear();
+        self.buf.extend(fields(r).iter().map(|v| v.to_string()));
+        self.csv
+            .write_record(&self.buf)
+            .with_context(|| format!("writing {}", self.path.display()))
+    }
+
+    /// Flush everything to the file.
+    pub fn finish(mut self) -> Result<()> {
+        self.csv
+            .flush()
+            .with_context(|| format!("writing {}", self.path.display()))
+    }
+}
+
 /// Write rows to `path`.
 pub fn write(path: &Path, rows: &[TrajectoryRow]) -> Result<()> {
-    let mut w =
-        csv::Writer::from_path(path).with_context(|| format!("creating {}", path.display()))?;
-    w.write_record(COLUMNS)?;
-    let mut buf = Vec::with_capacity(COLUMNS.len());
+    let mut w = Writer::create(path)?;
     for r in rows {
-        buf.clear();
-        buf.extend(fields(r).iter().map(|v| v.to_string()));
-        w.write_record(&buf)?;
+        w.write(r)?;
     }
-    w.flush()
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    w.finish()
 }
 
 /// Read rows back from `path`, checking the header and every value.

@@ -115,13 +115,9 @@ pub fn assert_success(out: &Output) {
     );
 }
 
-/// Largest distance from the offline twin accepted for a real-time run in which some samples
-/// arrived after their due tick, m. With none late, a real-time run must equal its twin bit
-/// for bit. Late samples come from the VM's stalls (up to 135 ms seen under a run's load)
-/// where the delay is shorter than the stall: measured up to 0.095 mm with 387 late samples
-/// (lead 0.1 s then), 0 with none. A one-tick slip of every master-to-slave sample moves the
-/// paper run by 0.23 mm, so this still catches it.
-pub const REAL_TIME_TOLERANCE_M: f64 = 1.5e-4;
+/// The tolerance of a real-time run against its offline twin, the one `teleop run --pairs`
+/// judges by: see [`common::metrics::REAL_TIME_TOLERANCE_M`].
+pub use common::metrics::REAL_TIME_TOLERANCE_M;
 
 /// The acceptance criteria of a distributed run, judged from its `summary.json`: the same
 /// for `teleop run` and for compose. Lockstep: identical to the offline twin. Real time:

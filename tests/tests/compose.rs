@@ -455,4 +455,44 @@ fn a_partitioned_slave_container_recovers() {
         v_live < 1.5 * v_clean,
         "velocities ran away: max {v_live} m/s against {v_clean} m/s uninterrupted"
     );
+
+    // Isolation: while the slave was cut off, what the emulator held for the master (the
+    // slave's samples sent before the cut, due up to Ts later) went out on time: the cut
+    // destination blocks only its own direction's scheduler. Before the schedulers were split
+    // per direction these waited behind the blocked publications (emulator error p99 about 3 s).
+    // Bound: 5 ms, against a normal p99 of 0.3-1.4 ms measured by `teleop bench loop` and the
+    // uncut parts of these runs on this VM (its stalls make the tail), so a wait behind the
+    // dead link (seconds) fails it and the VM's stalls do not.
+    let cut_end_ns = cut_at_ns + 2_000_000_000;
+    let lead_ns = (num(&json(&dir.join("channel.json")), "lead_us") * 1e3) as u64;
+    let mut held: Vec<f64> =
+        net::files::read_csv::<common::channel::ChannelRecord>(&dir.join("channel.csv"))
+            .unwrap()
+            .into_iter()
+            .filter(|r| r.direction == "slave_to_master")
+            .filter(|r| {
+                r.due_unix_ns.is_some_and(|d| {
+                    let at = d.saturating_sub(lead_ns);
+                    at >= cut_at_ns + 100_000_000 && at <= cut_end_ns
+                })
+            })
+            .filter_map(|r| r.error_us)
+            .collect();
+    held.sort_by(f64::total_cmp);
+    assert!(
+        held.len() > 500,
+        "only {} slave-to-master samples were due during the cut",
+        held.len()
+    );
+    let p99 = held[(held.len() * 99).div_ceil(100) - 1];
+    eprintln!(
+        "partition: {} samples for the master due during the cut, emulator error p50 {:.0} us, p99 {p99:.0} us, max {:.0} us",
+        held.len(),
+        held[held.len() / 2],
+        held[held.len() - 1]
+    );
+    assert!(
+        p99 < 5_000.0,
+        "samples for the healthy master waited behind the cut slave: p99 {p99:.0} us"
+    );
 }

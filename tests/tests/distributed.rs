@@ -196,3 +196,31 @@ fn a_netem_class_channel_in_real_time_matches_its_offline_model() {
         "{m2s}"
     );
 }
+
+/// Two pairs through one channel emulator in real time: each within the real-time tolerance of
+/// its offline twin (equal when no sample was late), with the emulator's schedule met for both
+/// (the same criteria as a single run), and `pairs.json` with both pairs' figures.
+#[test]
+fn two_pairs_in_real_time_each_match_their_offline_twin() {
+    let _rt = tests::realtime_guard();
+    let dir = scratch("distributed-two-pairs");
+    let out = teleop(&[
+        "run",
+        "--pairs",
+        "2",
+        "--set",
+        "run.duration_s=10.0",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let p = json(&dir.join("pairs.json"));
+    assert_eq!(p["pairs_within_tolerance"], 2, "{p}");
+    for k in 0..2 {
+        let s = json(&dir.join(format!("pair-{k}")).join("summary.json"));
+        assert_run_matches_offline(&s);
+        assert_eq!(num(&s, "timing.master.ticks"), 10_000.0);
+    }
+    assert!(num(&p, "emulator_cpu_pct") > 0.0);
+}

@@ -202,3 +202,51 @@ fn a_stopped_slave_does_not_hang_a_lockstep_run() {
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["completed"], false, "{s}");
 }
+
+/// Ten pairs through one channel emulator, each in its own session, in lockstep: every pair
+/// equals the offline sampled run of the scenario bit for bit (its `trajectory.csv` byte for
+/// byte with `teleop sim`'s, every sample's fate), and `pairs.json` says so.
+#[test]
+fn ten_pairs_through_one_emulator_each_equal_the_offline_run() {
+    let dir = scratch("lockstep-ten-pairs");
+    let out = teleop(&[
+        "run",
+        "--pairs",
+        "10",
+        "--clock",
+        "lockstep",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_success(&out);
+    let offline = scratch("lockstep-ten-pairs-offline");
+    assert_success(&teleop(&[
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--out",
+        offline.to_str().unwrap(),
+    ]));
+    let want = std::fs::read(offline.join("trajectory.csv")).unwrap();
+    let want_model = model_columns(&offline);
+    let p = json(&dir.join("pairs.json"));
+    assert_eq!(p["pairs"], 10);
+    assert_eq!(p["pairs_within_tolerance"], 10, "{p}");
+    let mut sessions = std::collections::BTreeSet::new();
+    for k in 0..10 {
+        let pair = dir.join(format!("pair-{k}"));
+        let s = json(&pair.join("summary.json"));
+        assert_run_matches_offline(&s);
+        assert_eq!(s["offline_comparison"]["identical"], true, "pair {k}");
+        assert!(
+            std::fs::read(pair.join("trajectory.csv")).unwrap() == want,
+            "pair {k}: trajectory.csv differs from teleop sim's"
+        );
+        assert_eq!(model_columns(&pair), want_model, "pair {k}: sample fates");
+        sessions.insert(s["session"].as_str().unwrap().to_string());
+        assert_eq!(p["each"][k]["identical"], true);
+    }
+    assert_eq!(sessions.len(), 10, "each pair has its own session");
+}

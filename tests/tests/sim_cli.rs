@@ -220,6 +220,28 @@ fn bad_arguments_are_refused_with_exit_code_2() {
         vec!["sim", "--log-every", "0"],
         vec!["run", "--set", "run.dt_s=0"],
         vec!["run", "--session", "bad/session"],
+        vec!["run", "--pairs", "0"],
+        vec!["run", "--pairs", "65"],
+        vec!["run", "--pairs", "2", "--live"],
+        vec!["channel-emulator", "--sessions", "a,a"],
+        vec!["channel-emulator", "--sessions", "a=,b"],
+        vec!["channel-emulator", "--sessions", "a,b/c"],
+        vec![
+            "channel-emulator",
+            "--sessions",
+            "a,b",
+            "--live",
+            "127.0.0.1:0",
+        ],
+        vec!["bench", "channel", "--seconds", "0"],
+        vec![
+            "bench",
+            "channel",
+            "--json",
+            "/nonexistent-folder/figures.json",
+        ],
+        vec!["bench", "channel", "--streams", "0"],
+        vec!["bench", "memory", "--offline-s", "-1"],
     ] {
         let out = teleop(&args);
         assert_eq!(

@@ -11,13 +11,14 @@
 
 mod collect;
 mod healthcheck;
+mod pairs;
 mod summary;
 mod supervise;
 
 pub use collect::{collect, CollectArgs};
 pub use healthcheck::{healthcheck, HealthcheckArgs};
 pub use summary::{summarize, RunSummary};
-pub use supervise::{run_children, Launch};
+pub use supervise::{run_children, run_pairs_children, Launch};
 
 use crate::output::{self, Provenance};
 use crate::trajectory;
@@ -72,6 +73,11 @@ pub struct RunArgs {
     /// serves it, off the arms' loops.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = telemetry::live::DEFAULT_ADDR)]
     pub live: Option<String>,
+    /// Run N teleoperation pairs (N masters, N slaves) of the scenario through one channel
+    /// emulator, each in its own session and folder (`<out>/pair-<k>`, the same files as a
+    /// run); `<out>/pairs.json` has each pair's figures and the emulator's load.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub pairs: usize,
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
@@ -80,7 +86,25 @@ pub fn run(args: RunArgs) -> Result<()> {
     let session = args.session.clone().unwrap_or_else(fresh_session);
     let dir = args
         .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    if !(1..=net::node::MAX_SESSIONS).contains(&args.pairs) {
+        return Err(net::exit::BadInput(format!(
+            "--pairs {}: expected 1 to {} pairs",
+            args.pairs,
+            net::node::MAX_SESSIONS
+        ))
+        .into());
+    }
+    if args.pairs > 1 {
+        if args.live.is_some() {
+            return Err(net::exit::BadInput(
+                "--live serves one pair; it cannot be combined with --pairs".into(),
+            )
+            .into());
+        }
+        return pairs::run(&args, &loaded, &session, &dir);
+    }
     println!(
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s

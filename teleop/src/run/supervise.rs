@@ -10,9 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The three roles, in start order.
-const ROLES: [&str; 3] = ["channel-emulator", "master", "slave"];
-
 struct Running {
     role: &'static str,
     child: Child,
@@ -95,12 +92,23 @@ impl Launch {
 
 /// Spawn and supervise the three programs until all exit. Any failure stops the others.
 pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> {
-    let (session, duration_s, start_timeout_s, sleep) = (
-        launch.session.as_str(),
-        launch.duration_s,
-        launch.start_timeout_s,
-        launch.sleep,
-    );
+    run_pairs_children(
+        dir,
+        launch,
+        &[(launch.session.clone(), dir.to_path_buf())],
+        stop,
+    )
+}
+
+/// Spawn one channel emulator serving every session of `pairs` (each `(session, folder)`) and
+/// a master and a slave per session, and supervise them all until all exit. Any failure stops
+/// the others. With one pair this is the usual run: every file in `dir`.
+pub fn run_pairs_children(
+    dir: &Path,
+    launch: &Launch,
+    pairs: &[(String, PathBuf)],
+    stop: &StopFlag,
+) -> Result<()> {
     let exe = std::env::current_exe().context("locating the teleop executable")?;
     let port = match launch.port {
         Some(p) => p,
@@ -110,25 +118,44 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
         Some(_) => format!("quic/127.0.0.1:{port}"),
         None => format!("tcp/127.0.0.1:{port}"),
     };
-    let scenario = dir.join("scenario.toml");
+    let single = pairs.len() == 1;
     let mut children: Vec<Running> = Vec::new();
-    for role in ROLES {
-        let log = dir.join(format!("{role}.log"));
+    // The emulator first (it listens), then the arms of each pair.
+    let emulator_sessions: Vec<std::ffi::OsString> = if single {
+        vec!["--session".into(), pairs[0].0.clone().into()]
+    } else {
+        let list = pairs
+            .iter()
+            .map(|(s, d)| format!("{s}={}", d.display()))
+            .collect::<Vec<_>>()
+            .join(",");
+        vec!["--sessions".into(), list.into()]
+    };
+    let emulator_out = if single {
+        &pairs[0].1
+    } else {
+        &dir.to_path_buf()
+    };
+    let spawn = |role: &'static str,
+                 session_args: &[std::ffi::OsString],
+                 out: &Path,
+                 scenario: &Path,
+                 log: PathBuf|
+     -> Result<Running> {
         let file =
             std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let mut cmd = Command::new(&exe);
         cmd.arg(role)
             .arg("--scenario")
-            .arg(&scenario)
-            .arg("--session")
-            .arg(session)
+            .arg(scenario)
+            .args(session_args)
             .arg("--out")
-            .arg(dir)
+            .arg(out)
             .arg("--start-timeout-s")
-            .arg(start_timeout_s.to_string())
+            .arg(launch.start_timeout_s.to_string())
             .arg("--sleep")
             .arg(
-                clap::ValueEnum::to_possible_value(&sleep)
+                clap::ValueEnum::to_possible_value(&launch.sleep)
                     .expect("named")
                     .get_name(),
             )
@@ -161,22 +188,65 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
         let child = cmd
             .spawn()
             .with_context(|| format!("starting the {role} process"))?;
-        children.push(Running { role, child, log });
+        Ok(Running { role, child, log })
+    };
+    let result = (|| -> Result<()> {
+        children.push(spawn(
+            "channel-emulator",
+            &emulator_sessions,
+            emulator_out,
+            &pairs[0].1.join("scenario.toml"),
+            emulator_out.join("channel-emulator.log"),
+        )?);
+        for (session, out) in pairs {
+            for role in ["master", "slave"] {
+                children.push(spawn(
+                    role,
+                    &["--session".into(), session.clone().into()],
+                    out,
+                    &out.join("scenario.toml"),
+                    out.join(format!("{role}.log")),
+                )?);
+            }
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        terminate(&mut children);
+        return Err(e);
     }
-    let progress =
-        crate::progress::Progress::start(&endpoint, launch.tls.as_deref(), session, duration_s);
-    let mut done = [false; 3];
+    let progress = crate::progress::Progress::start(
+        &endpoint,
+        launch.tls.as_deref(),
+        &pairs[0].0,
+        launch.duration_s,
+    );
+    supervise(children, launch, stop, progress.as_ref(), pairs.len())
+}
+
+fn supervise(
+    mut children: Vec<Running>,
+    launch: &Launch,
+    stop: &StopFlag,
+    progress: Option<&crate::progress::Progress>,
+    pairs: usize,
+) -> Result<()> {
+    let duration_s = launch.duration_s;
+    let mut done = vec![false; children.len()];
     // Once one program has finished, the others must follow within the grace period plus a
     // margin (a stopped process would otherwise hold the run forever).
     let mut first_done: Option<Instant> = None;
     let linger = Duration::from_secs_f64(launch.grace_s + 5.0);
     loop {
-        if let Some(p) = &progress {
+        if let Some(p) = progress {
             p.tick(duration_s);
         }
         if stop.raised() {
             terminate(&mut children);
-            bail!("interrupted: stopped the master, the slave and the channel emulator");
+            if pairs == 1 {
+                bail!("interrupted: stopped the master, the slave and the channel emulator");
+            }
+            bail!("interrupted: stopped the {pairs} pairs and the channel emulator");
         }
         for (i, r) in children.iter_mut().enumerate() {
             if done[i] {
@@ -203,11 +273,11 @@ pub fn run_children(dir: &Path, launch: &Launch, stop: &StopFlag) -> Result<()> 
         if done.iter().any(|d| *d) {
             let since = *first_done.get_or_insert_with(Instant::now);
             if since.elapsed() > linger {
-                let stuck: Vec<&str> = children
+                let stuck: Vec<String> = children
                     .iter()
-                    .zip(done)
-                    .filter(|(_, d)| !d)
-                    .map(|(r, _)| r.role)
+                    .zip(&done)
+                    .filter(|(_, d)| !**d)
+                    .map(|(r, _)| format!("{} ({})", r.role, r.log.display()))
                     .collect();
                 terminate(&mut children);
                 bail!(

@@ -1,0 +1,222 @@
+//! `teleop run --pairs N`: N teleoperation pairs of one scenario through one channel emulator,
+//! each in its own session and folder, judged each against the offline twin like a single
+//! run, with the emulator's load.
+
+use super::{print_run_summary, summarize, write_incomplete_summary, Launch, RunArgs};
+use crate::output;
+use crate::trajectory;
+use anyhow::Result;
+use common::metrics::REAL_TIME_TOLERANCE_M;
+use net::node::StopFlag;
+use net::scenario_args::LoadedScenario;
+use net::wire::ClockMode;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One pair's line of `pairs.json`.
+#[derive(Debug, Serialize)]
+struct PairFigures {
+    session: String,
+    folder: PathBuf,
+    completed: bool,
+    /// Why not, if not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reason: Option<String>,
+    /// Equal to the offline twin bit for bit.
+    identical: bool,
+    /// Within the real-time tolerance of the twin (identical, or every sample's fate equal
+    /// and within `REAL_TIME_TOLERANCE_M` when some samples were late).
+    within_tolerance: bool,
+    max_deviation_m: f64,
+    /// Samples used a tick late (both directions).
+    late_samples: u64,
+    /// The worse arm's tick lateness, us (real time).
+    lateness_p99_us: Option<f64>,
+    lateness_max_us: Option<f64>,
+    /// The worse direction's emulator error, us (real time).
+    emulator_error_p50_us: Option<f64>,
+    emulator_error_p99_us: Option<f64>,
+}
+
+/// `pairs.json`.
+#[derive(Debug, Serialize)]
+struct PairsReport {
+    scenario: String,
+    clock: ClockMode,
+    pairs: usize,
+    /// Pairs that completed within the real-time tolerance of their twin (lockstep: equal).
+    pairs_within_tolerance: usize,
+    tolerance_m: f64,
+    wall_time_s: f64,
+    /// The emulator's CPU time over the run, % of one core.
+    emulator_cpu_pct: f64,
+    emulator_peak_rss_mb: f64,
+    /// CPU of the busiest arm process, % of one core.
+    arm_cpu_pct_max: f64,
+    each: Vec<PairFigures>,
+}
+
+pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Path) -> Result<()> {
+    let sc = &loaded.scenario;
+    let n = args.pairs;
+    if let Some(tls) = &args.tls {
+        for who in net::secure::Identity::ALL {
+            who.files(tls).check()?;
+        }
+    }
+    let pairs: Vec<(String, PathBuf)> = (0..n)
+        .map(|k| (format!("{base}-{k}"), dir.join(format!("pair-{k}"))))
+        .collect();
+    for (s, _) in &pairs {
+        net::session::Keys::new(s)?;
+    }
+    std::fs::create_dir_all(dir)?;
+    let old = dir.join("pairs.json");
+    if old.exists() {
+        std::fs::remove_file(&old)?;
+    }
+    for (_, d) in &pairs {
+        output::prepare_dir(d, loaded)?;
+    }
+    println!(
+        "{}: {n} pairs (sessions {base}-0 .. {base}-{}) through one channel emulator; {} s of {} time",
+        sc.name,
+        n - 1,
+        sc.duration_s,
+        args.clock.name()
+    );
+    let launch = Launch {
+        start_timeout_s: args.start_timeout_s,
+        sleep: args.sleep,
+        port: args.port,
+        tls: args.tls.clone(),
+        clock: args.clock,
+        relay_lead_s: args.relay_lead_s,
+        ..Launch::new(sc, base.to_string())
+    };
+    let stop = StopFlag::install()?;
+    let started = Instant::now();
+    let run_error = super::run_pairs_children(dir, &launch, &pairs, &stop).err();
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let mut each = Vec::new();
+    for (session, folder) in &pairs {
+        let judged = match &run_error {
+            None => summarize(folder, loaded, session, Some(wall_time_s)).and_then(|(s, rows)| {
+                trajectory::write(&folder.join("trajectory.csv"), &rows)?;
+                net::files::write_json(&folder.join("summary.json"), &s)?;
+                Ok(s)
+            }),
+            Some(e) => Err(anyhow::anyhow!("{e:#}")),
+        };
+        each.push(match judged {
+            Ok(s) => {
+                let c = &s.offline_comparison;
+                let late = s.channel.master_to_slave.late + s.channel.slave_to_master.late;
+                let within = s.head.completed
+                    && c.channel_identical
+                    && (c.identical
+                        || (s.clock == ClockMode::Real
+                            && late > 0
+                            && c.max_deviation_m <= REAL_TIME_TOLERANCE_M));
+                let worse = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                    (Some(a), Some(b)) => Some(a.max(b)),
+                    (a, b) => a.or(b),
+                };
+                let (m, sl) = (&s.timing.master, &s.timing.slave);
+                let (d1, d2) = (&s.channel.master_to_slave, &s.channel.slave_to_master);
+                println!("pair {session} ({}):", folder.display());
+                print_run_summary(&s);
+                PairFigures {
+                    session: session.clone(),
+                    folder: folder.clone(),
+                    completed: s.head.completed,
+                    reason: None,
+                    identical: c.identical,
+                    within_tolerance: within,
+                    max_deviation_m: c.max_deviation_m,
+                    late_samples: late,
+                    lateness_p99_us: worse(m.lateness_p99_us, sl.lateness_p99_us),
+                    lateness_max_us: worse(m.lateness_max_us, sl.lateness_max_us),
+                    emulator_error_p50_us: worse(d1.error_p50_us, d2.error_p50_us),
+                    emulator_error_p99_us: worse(d1.error_p99_us, d2.error_p99_us),
+                }
+            }
+            Err(e) => {
+                let reason = format!("{e:#}");
+                let _ = write_incomplete_summary(folder, loaded, session, &reason);
+                PairFigures {
+                    session: session.clone(),
+                    folder: folder.clone(),
+                    completed: false,
+                    reason: Some(reason),
+                    identical: false,
+                    within_tolerance: false,
+                    max_deviation_m: f64::NAN,
+                    late_samples: 0,
+                    lateness_p99_us: None,
+                    lateness_max_us: None,
+                    emulator_error_p50_us: None,
+                    emulator_error_p99_us: None,
+                }
+            }
+        });
+    }
+    // The emulator's own figures (any pair's channel.json: one process).
+    let emu: Option<channel_emulator::ChannelReport> = pairs
+        .iter()
+        .find_map(|(_, d)| net::files::read_json(&d.join("channel.json")).ok());
+    let arm_cpu = pairs
+        .iter()
+        .flat_map(|(_, d)| ["master.json", "slave.json"].map(|f| d.join(f)))
+        .filter_map(|p| net::files::read_json::<net::arm_node::ArmReport>(&p).ok())
+        .map(|r| r.cpu_time_s)
+        .fold(0.0f64, f64::max);
+    let wall = wall_time_s.max(1e-9);
+    let report = PairsReport {
+        scenario: sc.name.clone(),
+        clock: args.clock,
+        pairs: n,
+        pairs_within_tolerance: each.iter().filter(|p| p.within_tolerance).count(),
+        tolerance_m: REAL_TIME_TOLERANCE_M,
+        wall_time_s,
+        emulator_cpu_pct: emu.as_ref().map_or(0.0, |e| e.cpu_time_s / wall * 100.0),
+        emulator_peak_rss_mb: emu.as_ref().map_or(0.0, |e| e.peak_rss_mb),
+        arm_cpu_pct_max: arm_cpu / wall * 100.0,
+        each,
+    };
+    net::files::write_json(&dir.join("pairs.json"), &report)?;
+    println!(
+        "{} of {n} pairs within the real-time tolerance of their offline twins ({} mm{}); emulator CPU {:.0} % of a core, peak {:.1} MB; busiest arm {:.0} %; {wall_time_s:.1} s wall time",
+        report.pairs_within_tolerance,
+        REAL_TIME_TOLERANCE_M * 1e3,
+        if args.clock == ClockMode::Lockstep { ", lockstep: equal" } else { "" },
+        report.emulator_cpu_pct,
+        report.emulator_peak_rss_mb,
+        report.arm_cpu_pct_max,
+    );
+    for p in &report.each {
+        let us = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
+        println!(
+            "  {}: {}; max deviation {:.4} mm, {} late samples, lateness p99 {} us, emulator error p50/p99 {}/{} us",
+            p.session,
+            if p.within_tolerance { "ok" } else if p.completed { "OUTSIDE the tolerance" } else { "did not complete" },
+            p.max_deviation_m * 1e3,
+            p.late_samples,
+            us(p.lateness_p99_us),
+            us(p.emulator_error_p50_us),
+            us(p.emulator_error_p99_us),
+        );
+    }
+    println!("  wrote {}", dir.join("pairs.json").display());
+    if let Some(e) = run_error {
+        return Err(e);
+    }
+    if report.pairs_within_tolerance < n {
+        anyhow::bail!(
+            "{} of {n} pairs were not within the tolerance of their offline twins",
+            n - report.pairs_within_tolerance
+        );
+    }
+    Ok(())
+}
