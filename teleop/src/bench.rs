@@ -7,7 +7,10 @@
 //! - `lockstep`: how fast virtual time runs across the three processes, against the channel's
 //!   lookahead (goal: a 20 s paper run in at most 1 s).
 //! - `channel`: delay accuracy and CPU of one emulator under N synthetic 1 kHz streams (goals:
-//!   p50 <= 0.2 ms, p99 <= 1 ms at 2 streams; 100 streams with p99 <= 1 ms).
+//!   p50 <= 0.2 ms, p99 <= 1 ms at 2 streams; 100 streams with p99 <= 1 ms); `--json FILE`.
+//! - `live`: what the live view and a connected client cost the arms.
+//! - `pairs`: how many teleoperation pairs one emulator holds in real time (goal: 4).
+//! - `memory`: peak memory of offline and real-time runs of growing length (goal: flat).
 //!
 //! Figures are medians over repeated runs with their spread (min..max); nothing here is
 //! asserted by the test suite.
@@ -81,6 +84,15 @@ pub enum Which {
         #[arg(long, default_value_t = 3)]
         runs: usize,
     },
+    /// How many pairs one channel emulator holds in real time (each a `teleop run --pairs N`).
+    Pairs {
+        /// Pair counts to try, comma-separated.
+        #[arg(long, default_value = "1,2,4,6,8")]
+        pairs: String,
+        /// Length of each case, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// Peak memory of offline and real-time runs of growing length (it should not grow).
     Memory {
         /// Offline run lengths, s, comma-separated (`teleop sim`, continuous model).
@@ -111,6 +123,19 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         Which::Live { seconds, runs } => {
             println!("{}", bench_live(seconds, runs)?);
+        }
+        Which::Pairs { pairs, seconds } => {
+            let counts = parse_counts(&pairs)?;
+            if counts.iter().any(|&n| n > net::node::MAX_SESSIONS)
+                || !(seconds > 0.0 && seconds <= 3600.0)
+            {
+                return Err(net::exit::BadInput(format!(
+                    "--pairs {pairs:?} --seconds {seconds}: expected 1 to {} pairs and (0, 3600] s",
+                    net::node::MAX_SESSIONS
+                ))
+                .into());
+            }
+            println!("{}", bench_pairs(&counts, seconds)?);
         }
         Which::Memory {
             offline_s,
@@ -153,6 +178,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             md += &bench_lockstep(5)?;
             md += &bench_channel(&[2, 10, 50, 100, 200], 5.0)?.0;
             md += &bench_live(10.0, 3)?;
+            md += &bench_pairs(&[1, 2, 4, 6, 8], 10.0)?;
             md += &bench_memory(&[3600.0, 86400.0], &[30.0, 300.0])?;
             md += ANALYSIS;
             std::fs::write(&write, &md).with_context(|| format!("writing {}", write.display()))?;
@@ -180,6 +206,57 @@ fn parse_lengths(s: &str) -> Result<Vec<f64>> {
                 })
         })
         .collect()
+}
+
+/// Pairs through one emulator in real time: for each count, one `teleop run --pairs N` of the
+/// paper scenario, each pair judged against its offline twin.
+fn bench_pairs(counts: &[usize], seconds: f64) -> Result<String> {
+    let mut md = String::from("## 6. Pairs through one channel emulator in real time\n\n");
+    let _ = writeln!(md, "Goal: at least 4 pairs at 1 kHz, each within the real-time tolerance of its offline twin ({} mm; equal bit for bit when no sample was late). Each case is one `teleop run --pairs N` of the paper scenario for {seconds} s: one emulator serving N sessions and 2N arm processes, all on these 2 cores. Worst pair shown.\n", common::metrics::REAL_TIME_TOLERANCE_M * 1e3);
+    let _ = writeln!(md, "| pairs | within tolerance | equal bit for bit | late samples | tick lateness p99 / max (us) | emulator error p50 / p99 (us) | emulator CPU (% of a core) | busiest arm CPU (%) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for &n in counts {
+        let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={seconds:?}")])?;
+        let loaded = LoadedScenario::new(sc, "bench".into());
+        let dir =
+            std::env::temp_dir().join(format!("teleop-bench-pairs-{}-{n}", std::process::id()));
+        let launch = run::Launch::new(&loaded.scenario, run::fresh_session());
+        match run::run_pairs(&loaded, &launch, n, &dir, false) {
+            Ok((r, err)) => {
+                let worst = |f: &dyn Fn(&run::pairs::PairFigures) -> Option<f64>| {
+                    r.each.iter().filter_map(f).fold(f64::NAN, f64::max)
+                };
+                let _ = writeln!(
+                    md,
+                    "| {n} | {} of {n} | {} | {} | {:.0} / {:.0} | {:.0} / {:.0} | {:.0} | {:.0} |{}",
+                    r.pairs_within_tolerance,
+                    r.each.iter().filter(|p| p.identical).count(),
+                    r.each.iter().map(|p| p.late_samples).sum::<u64>(),
+                    worst(&|p| p.lateness_p99_us),
+                    worst(&|p| p.lateness_max_us),
+                    worst(&|p| p.emulator_error_p50_us),
+                    worst(&|p| p.emulator_error_p99_us),
+                    r.emulator_cpu_pct,
+                    r.arm_cpu_pct_max,
+                    err.map_or(String::new(), |e| format!(" failed: {e:#}")),
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(md, "| {n} | failed: {e:#} | | | | | | |");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let _ = writeln!(
+        md,
+        "\nCommand: `teleop bench pairs --pairs {}` (one case: `teleop run --pairs N`).\n",
+        counts
+            .iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    Ok(md)
 }
 
 /// Peak resident memory of `teleop sim` runs (each a child process, its own peak from

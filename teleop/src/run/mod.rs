@@ -11,12 +11,13 @@
 
 mod collect;
 mod healthcheck;
-mod pairs;
+pub mod pairs;
 mod summary;
 mod supervise;
 
 pub use collect::{collect, CollectArgs};
 pub use healthcheck::{healthcheck, HealthcheckArgs};
+pub use pairs::run_pairs;
 pub use summary::{summarize, RunSummary};
 pub use supervise::{run_children, run_pairs_children, Launch};
 

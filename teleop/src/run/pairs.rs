@@ -16,45 +16,45 @@ use std::time::Instant;
 
 /// One pair's line of `pairs.json`.
 #[derive(Debug, Serialize)]
-struct PairFigures {
-    session: String,
-    folder: PathBuf,
-    completed: bool,
+pub struct PairFigures {
+    pub session: String,
+    pub folder: PathBuf,
+    pub completed: bool,
     /// Why not, if not.
     #[serde(skip_serializing_if = "Option::is_none")]
-    reason: Option<String>,
+    pub reason: Option<String>,
     /// Equal to the offline twin bit for bit.
-    identical: bool,
+    pub identical: bool,
     /// Within the real-time tolerance of the twin (identical, or every sample's fate equal
     /// and within `REAL_TIME_TOLERANCE_M` when some samples were late).
-    within_tolerance: bool,
-    max_deviation_m: f64,
+    pub within_tolerance: bool,
+    pub max_deviation_m: f64,
     /// Samples used a tick late (both directions).
-    late_samples: u64,
+    pub late_samples: u64,
     /// The worse arm's tick lateness, us (real time).
-    lateness_p99_us: Option<f64>,
-    lateness_max_us: Option<f64>,
+    pub lateness_p99_us: Option<f64>,
+    pub lateness_max_us: Option<f64>,
     /// The worse direction's emulator error, us (real time).
-    emulator_error_p50_us: Option<f64>,
-    emulator_error_p99_us: Option<f64>,
+    pub emulator_error_p50_us: Option<f64>,
+    pub emulator_error_p99_us: Option<f64>,
 }
 
 /// `pairs.json`.
 #[derive(Debug, Serialize)]
-struct PairsReport {
-    scenario: String,
-    clock: ClockMode,
-    pairs: usize,
+pub struct PairsReport {
+    pub scenario: String,
+    pub clock: ClockMode,
+    pub pairs: usize,
     /// Pairs that completed within the real-time tolerance of their twin (lockstep: equal).
-    pairs_within_tolerance: usize,
-    tolerance_m: f64,
-    wall_time_s: f64,
+    pub pairs_within_tolerance: usize,
+    pub tolerance_m: f64,
+    pub wall_time_s: f64,
     /// The emulator's CPU time over the run, % of one core.
-    emulator_cpu_pct: f64,
-    emulator_peak_rss_mb: f64,
+    pub emulator_cpu_pct: f64,
+    pub emulator_peak_rss_mb: f64,
     /// CPU of the busiest arm process, % of one core.
-    arm_cpu_pct_max: f64,
-    each: Vec<PairFigures>,
+    pub arm_cpu_pct_max: f64,
+    pub each: Vec<PairFigures>,
 }
 
 pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Path) -> Result<()> {
@@ -64,20 +64,6 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
         for who in net::secure::Identity::ALL {
             who.files(tls).check()?;
         }
-    }
-    let pairs: Vec<(String, PathBuf)> = (0..n)
-        .map(|k| (format!("{base}-{k}"), dir.join(format!("pair-{k}"))))
-        .collect();
-    for (s, _) in &pairs {
-        net::session::Keys::new(s)?;
-    }
-    std::fs::create_dir_all(dir)?;
-    let old = dir.join("pairs.json");
-    if old.exists() {
-        std::fs::remove_file(&old)?;
-    }
-    for (_, d) in &pairs {
-        output::prepare_dir(d, loaded)?;
     }
     println!(
         "{}: {n} pairs (sessions {base}-0 .. {base}-{}) through one channel emulator; {} s of {} time",
@@ -95,9 +81,72 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
         relay_lead_s: args.relay_lead_s,
         ..Launch::new(sc, base.to_string())
     };
+    let (report, run_error) = run_pairs(loaded, &launch, n, dir, true)?;
+    println!(
+        "{} of {n} pairs within the real-time tolerance of their offline twins ({} mm{}); emulator CPU {:.0} % of a core, peak {:.1} MB; busiest arm {:.0} %; {:.1} s wall time",
+        report.pairs_within_tolerance,
+        REAL_TIME_TOLERANCE_M * 1e3,
+        if args.clock == ClockMode::Lockstep { ", lockstep: equal" } else { "" },
+        report.emulator_cpu_pct,
+        report.emulator_peak_rss_mb,
+        report.arm_cpu_pct_max,
+        report.wall_time_s,
+    );
+    for p in &report.each {
+        let us = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
+        println!(
+            "  {}: {}; max deviation {:.4} mm, {} late samples, lateness p99 {} us, emulator error p50/p99 {}/{} us",
+            p.folder.display(),
+            if p.within_tolerance { "ok" } else if p.completed { "OUTSIDE the tolerance" } else { "did not complete" },
+            p.max_deviation_m * 1e3,
+            p.late_samples,
+            us(p.lateness_p99_us),
+            us(p.emulator_error_p50_us),
+            us(p.emulator_error_p99_us),
+        );
+    }
+    println!("  wrote {}", dir.join("pairs.json").display());
+    if let Some(e) = run_error {
+        return Err(e);
+    }
+    if report.pairs_within_tolerance < n {
+        anyhow::bail!(
+            "{} of {n} pairs were not within the tolerance of their offline twins",
+            n - report.pairs_within_tolerance
+        );
+    }
+    Ok(())
+}
+
+/// Run `n` pairs of `loaded` under `launch` (pair `k`: session `<launch.session>-<k>`,
+/// folder `dir/pair-<k>`), judge each, and write `dir/pairs.json`. Returns the report and the
+/// run's error, if the programs failed (the report then says which pairs completed).
+pub fn run_pairs(
+    loaded: &LoadedScenario,
+    launch: &Launch,
+    n: usize,
+    dir: &Path,
+    print_each: bool,
+) -> Result<(PairsReport, Option<anyhow::Error>)> {
+    let sc = &loaded.scenario;
+    let base = launch.session.as_str();
+    let pairs: Vec<(String, PathBuf)> = (0..n)
+        .map(|k| (format!("{base}-{k}"), dir.join(format!("pair-{k}"))))
+        .collect();
+    for (s, _) in &pairs {
+        net::session::Keys::new(s)?;
+    }
+    std::fs::create_dir_all(dir)?;
+    let old = dir.join("pairs.json");
+    if old.exists() {
+        std::fs::remove_file(&old)?;
+    }
+    for (_, d) in &pairs {
+        output::prepare_dir(d, loaded)?;
+    }
     let stop = StopFlag::install()?;
     let started = Instant::now();
-    let run_error = super::run_pairs_children(dir, &launch, &pairs, &stop).err();
+    let run_error = super::run_pairs_children(dir, launch, &pairs, &stop).err();
     let wall_time_s = started.elapsed().as_secs_f64();
     let mut each = Vec::new();
     for (session, folder) in &pairs {
@@ -125,8 +174,10 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
                 };
                 let (m, sl) = (&s.timing.master, &s.timing.slave);
                 let (d1, d2) = (&s.channel.master_to_slave, &s.channel.slave_to_master);
-                println!("pair {session} ({}):", folder.display());
-                print_run_summary(&s);
+                if print_each {
+                    println!("pair {session} ({}):", folder.display());
+                    print_run_summary(&s);
+                }
                 PairFigures {
                     session: session.clone(),
                     folder: folder.clone(),
@@ -175,7 +226,7 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
     let wall = wall_time_s.max(1e-9);
     let report = PairsReport {
         scenario: sc.name.clone(),
-        clock: args.clock,
+        clock: launch.clock,
         pairs: n,
         pairs_within_tolerance: each.iter().filter(|p| p.within_tolerance).count(),
         tolerance_m: REAL_TIME_TOLERANCE_M,
@@ -186,37 +237,5 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
         each,
     };
     net::files::write_json(&dir.join("pairs.json"), &report)?;
-    println!(
-        "{} of {n} pairs within the real-time tolerance of their offline twins ({} mm{}); emulator CPU {:.0} % of a core, peak {:.1} MB; busiest arm {:.0} %; {wall_time_s:.1} s wall time",
-        report.pairs_within_tolerance,
-        REAL_TIME_TOLERANCE_M * 1e3,
-        if args.clock == ClockMode::Lockstep { ", lockstep: equal" } else { "" },
-        report.emulator_cpu_pct,
-        report.emulator_peak_rss_mb,
-        report.arm_cpu_pct_max,
-    );
-    for p in &report.each {
-        let us = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
-        println!(
-            "  {}: {}; max deviation {:.4} mm, {} late samples, lateness p99 {} us, emulator error p50/p99 {}/{} us",
-            p.session,
-            if p.within_tolerance { "ok" } else if p.completed { "OUTSIDE the tolerance" } else { "did not complete" },
-            p.max_deviation_m * 1e3,
-            p.late_samples,
-            us(p.lateness_p99_us),
-            us(p.emulator_error_p50_us),
-            us(p.emulator_error_p99_us),
-        );
-    }
-    println!("  wrote {}", dir.join("pairs.json").display());
-    if let Some(e) = run_error {
-        return Err(e);
-    }
-    if report.pairs_within_tolerance < n {
-        anyhow::bail!(
-            "{} of {n} pairs were not within the tolerance of their offline twins",
-            n - report.pairs_within_tolerance
-        );
-    }
-    Ok(())
+    Ok((report, run_error))
 }
