@@ -35,7 +35,11 @@ use net::start::{self, ArmPresence, ANNOUNCE_PERIOD_MS};
 use net::wire::{ClockMode, ReceivedMsg, StartMsg};
 use relay::{Relay, Shared};
 use report::ChannelLog;
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// Most input streams of one session whose key expressions the emulator declares.
+const MAX_DECLARED_STREAMS: usize = 4096;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -237,6 +241,38 @@ fn serve(
         log,
     )));
     // Every stream's raw state: the arms' `master` and `slave`, and a load test's many.
+    // Each stream's key expression, declared once it is first seen (the arms' two at once):
+    // Zenoh caches the route of a declared key, and matched an undeclared one against every
+    // subscription for every message (`Resource::get_matches`: half the emulator's time at 100
+    // streams; `teleop bench channel`). Kept for the session's life, at most
+    // `MAX_DECLARED_STREAMS` of them.
+    let declared: Arc<Mutex<HashMap<String, Option<zenoh::key_expr::KeyExpr<'static>>>>> =
+        Default::default();
+    let declare = {
+        let declared = declared.clone();
+        let session = session.clone();
+        move |key: &str| {
+            let Ok(mut d) = declared.lock() else { return };
+            if d.len() >= MAX_DECLARED_STREAMS || d.contains_key(key) {
+                return;
+            }
+            d.insert(key.to_string(), None);
+            let (session, key, declared) = (session.clone(), key.to_string(), declared.clone());
+            // Not from inside Zenoh's callback: a declaration waits on Zenoh's runtime.
+            let _ = std::thread::Builder::new()
+                .name("declare".into())
+                .spawn(move || {
+                    if let Ok(ke) = session.declare_keyexpr(key.clone()).wait() {
+                        if let Ok(mut d) = declared.lock() {
+                            d.insert(key, Some(ke));
+                        }
+                    }
+                });
+        }
+    };
+    for side in ["master", "slave"] {
+        declare(&format!("{}/{side}/state", keys.root()));
+    }
     let _sub = {
         let shared = shared.clone();
         let arrival_clock = clock.clone();
@@ -250,6 +286,7 @@ fn serve(
                     .and_then(|k| k.strip_suffix("/state"))
                     .unwrap_or_default();
                 let now = arrival_clock.now_unix_ns();
+                declare(key);
                 shared.arrive(stream, &sample.payload().to_bytes(), now);
             })
             .wait()
@@ -452,6 +489,7 @@ fn serve(
     net::files::write_json(&out.join("channel.json"), &report)?;
     drop(_sub);
     drop(_token);
+    drop(declared);
     tracing::info!(
         "channel-emulator [{session_name}]: master->slave {} samples, error p50 {:.1} us p99 {:.1} us; slave->master {} samples, error p50 {:.1} us p99 {:.1} us; rejected {:?}",
         report.master_to_slave.samples,

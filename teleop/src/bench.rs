@@ -921,6 +921,17 @@ fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("{e}"))?
         };
+        // The keys the generator receives on, declared: Zenoh caches a declared key's route,
+        // and matches an undeclared one against every subscription for every message.
+        let _declared: Vec<_> = (0..n)
+            .map(|i| {
+                let side = if i % 2 == 0 { "master" } else { "slave" };
+                session_z
+                    .declare_keyexpr(format!("{}/{side}-{i}/state/delayed", keys.root()))
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            })
+            .collect::<Result<_>>()?;
         let publishers: Vec<_> = (0..n)
             .map(|i| {
                 let side = if i % 2 == 0 { "master" } else { "slave" };
@@ -1097,14 +1108,25 @@ to the other processes; `plain` wakes about 100 us late (the kernel's default ti
 or more of the ticks are late by more than 100 us. The tails (several ms) are the
 VM's virtual CPUs stalling, with three busy processes on two cores.
 
-**Channel emulator capacity (goal 100 streams with p99 <= 1 ms: not met; 2 streams: met).** At 10
-streams p99 is a few ms, at 50 the emulator falls behind (errors grow to seconds). `perf record -g -p
-<emulator pid>` during `teleop bench channel --streams 100`: about 25 % in Zenoh's routing
-resolving key expressions for every message (`Resource::get_matches`, `keyexpr::try_from`,
-`intersects`: one topic per stream and a wildcard subscriber), about 37 % in the kernel switching
-threads (Zenoh's receive task, our scheduler thread, the condition variable; the load generator
-shares the same two cores and publishes and receives as many messages again), and little in our
-own code. Ways forward, not done: one topic per direction with the stream id in the payload (no
-per-key routing), relaying due samples in batches, and express publication only for the arms'
-own streams.
+**Channel emulator capacity (goal 100 streams with p99 <= 1 ms: not met; 2 and 10 streams:
+met).** Profiled with `perf record -g -p <emulator pid>` during `teleop bench channel --streams
+50`, before the changes below: a third of the emulator's time is the kernel switching threads (Zenoh's receive and
+transmit tasks waking each other, our schedulers' waits), about 15 % Zenoh's routing matching
+each message's key against the subscriptions (`Resource::get_matches`, `keyexpr::try_from`,
+`intersects`), and little in our own code. Done: one scheduler per direction, each publishing
+every sample due within 20 us of its head after one wake-up; an arriving sample wakes its
+scheduler only when it becomes the head of its line (a wake-up is a system call); publication
+not express, so Zenoh batches only under back-pressure (express, every message was its own
+write and wake-up: at 10 streams p99 1.4 ms against 0.3 ms, at 50 streams seconds behind
+against a few ms); the load generator's publications batched the same way (one thread sending
+100 unbatched messages a millisecond measured the generator). Tried and not kept: declared key
+expressions for the emulator's publishers (Zenoh caches their routes; no difference measurable through
+the noise), and for the generator's (the emulator's receive task still matched every incoming
+message: `Resource::get_matches` with its key parsing and comparisons was 40-50 % of the
+emulator's time at 100 streams with or without). What is left is Zenoh's per-message cost, about 10 us of CPU a message in and out
+on this VM, so 100 000 messages a second each way need the two cores the generator also uses:
+at 100 streams nothing is lost and the median stays near 0.2 ms, but the tail is milliseconds
+and the generator's own receive falls behind (end-to-end seconds). The next step would be one
+message per direction per tick carrying many streams' samples, which changes the wire
+contract of the arms.
 "#;
