@@ -105,8 +105,6 @@ pub fn side_index(side: Side) -> usize {
     }
 }
 
-use side_index as index;
-
 /// Which arm a stream belongs to, from its name: `master`, `master-<n>` (load tests) or the
 /// same for `slave`.
 pub fn stream_side(name: &str) -> Option<Side> {
@@ -183,7 +181,7 @@ impl Relay {
     pub fn stream_ended(&self, from: Side) -> bool {
         let last = self.streams.get(from.name()).and_then(|s| s.highest_seq);
         last == Some(self.sc.steps)
-            || self.grants[index(from)]
+            || self.grants[side_index(from)]
                 .gone_at
                 .is_some_and(|t| t.elapsed() >= GONE_GRACE)
     }
@@ -198,7 +196,7 @@ impl Relay {
             .get(from.name())
             .and_then(|s| s.highest_seq)
             .map_or(0, |h| h + 1);
-        received + self.lookahead[index(from)]
+        received + self.lookahead[side_index(from)]
     }
 
     fn reject(&mut self, reason: &'static str) {
@@ -287,7 +285,7 @@ impl Relay {
         let out_key = s.out_key.clone();
         let seq = msg.seq;
         let mut record = Some(record);
-        let line = &mut self.lines[index(from)];
+        let line = &mut self.lines[side_index(from)];
         let head_before = line.peek().map(|q| q.publish_unix_ns);
         for (due_s, corrupted) in copies {
             let due_unix_ns = self.epoch_unix_ns + (due_s * 1e9).round() as u64;
@@ -343,7 +341,7 @@ impl Shared {
         if relay.lockstep {
             self.wake.notify_one();
         } else if let Some(from) = new_head {
-            self.line_wake[index(from)].notify_one();
+            self.line_wake[side_index(from)].notify_one();
         }
     }
 }

@@ -1,6 +1,7 @@
 //! What the emulator writes: `channel.csv` (one row per sample received, streamed to disk as
 //! each sample's fate becomes final) and `channel.json` (per-direction figures).
 
+use crate::relay::side_index;
 use anyhow::Result;
 use common::channel::{ChannelRecord, Fate};
 use common::Side;
@@ -105,13 +106,6 @@ struct Counts {
     errors_us: TimingSeries,
 }
 
-fn index(side: Side) -> usize {
-    match side {
-        Side::Master => 0,
-        Side::Slave => 1,
-    }
-}
-
 impl ChannelLog {
     /// Create `path` (its header is written with the first row).
     pub fn create(path: &Path) -> Result<ChannelLog> {
@@ -124,22 +118,22 @@ impl ChannelLog {
 
     /// A sample arrived from `from`.
     pub fn received(&mut self, from: Side) {
-        self.dirs[index(from)].report.samples += 1;
+        self.dirs[side_index(from)].report.samples += 1;
     }
 
     /// A copy with a flipped bit is about to be relayed.
     pub fn corrupted_copy(&mut self, from: Side) {
-        self.dirs[index(from)].report.corrupted_copies_relayed += 1;
+        self.dirs[side_index(from)].report.corrupted_copies_relayed += 1;
     }
 
     /// A copy was published.
     pub fn copy_published(&mut self, from: Side) {
-        self.dirs[index(from)].report.copies_published += 1;
+        self.dirs[side_index(from)].report.copies_published += 1;
     }
 
     /// A sample's fate is final: count it and write its row.
     pub fn record(&mut self, from: Side, r: &ChannelRecord) {
-        let d = &mut self.dirs[index(from)];
+        let d = &mut self.dirs[side_index(from)];
         match r.fate {
             Fate::Delivered => {
                 d.report.delivered += 1;
