@@ -4,7 +4,7 @@
 //! never applied. In lockstep, the channel emulator's grants pass through here to the clock.
 
 use crate::clock::Lockstep;
-use crate::stats::{spread, Spread};
+use crate::stats::{Spread, TimingSeries};
 use crate::wire::{decode_relayed, Relayed};
 use common::channel::ChannelModel;
 use common::tick::{Arrival, Held, Receiver};
@@ -58,7 +58,8 @@ pub struct Inbox {
     late_max_us: f64,
     grants: u64,
     rejected: BTreeMap<&'static str, u64>,
-    arrival_lead_us: Vec<f64>,
+    /// Bounded: one value per received sample would grow with the run.
+    arrival_lead_us: TimingSeries,
     /// Payloads that came before t = 0 was known (in lockstep the other arm may start first),
     /// taken when it is.
     early: Vec<(Vec<u8>, u64)>,
@@ -93,7 +94,7 @@ impl Inbox {
             late_max_us: 0.0,
             grants: 0,
             rejected: BTreeMap::new(),
-            arrival_lead_us: Vec::with_capacity(1 << 16),
+            arrival_lead_us: TimingSeries::new(),
             early: Vec::new(),
         }
     }
@@ -154,7 +155,7 @@ impl Inbox {
         self.accepted += 1;
         if self.lockstep.is_none() {
             let lead_us = (d.due_s - now_s) * 1e6;
-            self.arrival_lead_us.push(lead_us);
+            self.arrival_lead_us.record_us(lead_us);
             if arrival == Arrival::Late {
                 self.late_max_us = self.late_max_us.max(-lead_us);
             }
@@ -168,7 +169,6 @@ impl Inbox {
 
     /// The report so far.
     pub fn report(&self) -> InboxReport {
-        let mut lead = self.arrival_lead_us.clone();
         InboxReport {
             accepted: self.accepted,
             late: self.receiver.late(),
@@ -179,7 +179,7 @@ impl Inbox {
                 .iter()
                 .map(|(k, v)| (k.to_string(), *v))
                 .collect(),
-            arrival_lead_us: spread(&mut lead),
+            arrival_lead_us: self.arrival_lead_us.spread(),
             grants: self.grants,
         }
     }

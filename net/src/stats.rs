@@ -36,13 +36,25 @@ pub fn spread(values: &mut [f64]) -> Spread {
 }
 
 /// Percentiles of a timing series of any length in bounded memory: count, smallest and largest
-/// exactly, p01, p50 and p99 from an HDR histogram of nanoseconds at 3 significant digits
-/// (each within 0.1 % of the exact nearest-rank value, or 1 ns). A run's arm records one value
-/// per tick, the emulator one per sample: a `Vec` of them grew with the run's length.
+/// exactly, p01, p50 and p99 (nearest rank, as [`spread`]) from HDR histograms of nanoseconds
+/// at 3 significant digits, one for the values below zero (by magnitude) and one for the rest:
+/// each percentile within 0.1 % of the exact value, or 1 ns. A run's arm records one value per
+/// tick and per received sample, the emulator one per sample: a `Vec` of them grew with the
+/// run's length (72 MB per arm in an hour at 1 kHz).
 pub struct TimingSeries {
-    hist: hdrhistogram::Histogram<u64>,
+    below_zero: hdrhistogram::Histogram<u64>,
+    at_or_above_zero: hdrhistogram::Histogram<u64>,
     min: f64,
     max: f64,
+}
+
+impl std::fmt::Debug for TimingSeries {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TimingSeries")
+            .field("len", &self.len())
+            .field("spread", &self.spread())
+            .finish()
+    }
 }
 
 impl Default for TimingSeries {
@@ -54,88 +66,90 @@ impl Default for TimingSeries {
 impl TimingSeries {
     /// An empty series.
     pub fn new() -> TimingSeries {
+        // 3 significant digits, growing as larger values come (a few tens of KiB for a range
+        // of 1 ns to an hour).
+        let h = || hdrhistogram::Histogram::new(3).expect("3 significant digits are supported");
         TimingSeries {
-            // 3 significant digits, growing as larger values come (a few tens of KiB for a
-            // range of 1 ns to an hour).
-            hist: hdrhistogram::Histogram::new(3).expect("3 significant digits are supported"),
+            below_zero: h(),
+            at_or_above_zero: h(),
             min: f64::INFINITY,
             max: f64::NEG_INFINITY,
         }
     }
 
-    /// Add a value, us. Negative values count as 0 in the percentiles (the smallest value
-    /// stays exact); a value that is not finite is not recorded.
+    /// Add a value, us (a value that is not finite is not recorded).
     pub fn record_us(&mut self, v_us: f64) {
         if !v_us.is_finite() {
             return;
         }
         self.min = self.min.min(v_us);
         self.max = self.max.max(v_us);
-        let ns = (v_us * 1e3).round().clamp(0.0, 1e15) as u64;
+        let ns = (v_us.abs() * 1e3).round().min(1e15) as u64;
         // Auto-resizing: recording cannot fail for values in range.
-        let _ = self.hist.record(ns);
+        let _ = if v_us < 0.0 {
+            self.below_zero.record(ns.max(1))
+        } else {
+            self.at_or_above_zero.record(ns)
+        };
     }
 
     /// How many values.
     pub fn len(&self) -> u64 {
-        self.hist.len()
+        self.below_zero.len() + self.at_or_above_zero.len()
     }
 
     /// Whether there are none.
     pub fn is_empty(&self) -> bool {
-        self.hist.is_empty()
+        self.len() == 0
+    }
+
+    /// The `k`-th smallest value (1-based), us.
+    fn at_rank(&self, k: u64) -> f64 {
+        let neg = self.below_zero.len();
+        // The value of rank `j` (1-based) in a histogram, as its bucket's lowest value.
+        let nth = |h: &hdrhistogram::Histogram<u64>, j: u64| {
+            let v = h.value_at_quantile(j as f64 / h.len() as f64);
+            h.lowest_equivalent(v) as f64 * 1e-3
+        };
+        let v = if k <= neg {
+            // Below zero, the k-th smallest is the (neg - k + 1)-th largest magnitude.
+            -nth(&self.below_zero, neg - k + 1)
+        } else {
+            nth(&self.at_or_above_zero, k - neg)
+        };
+        v.clamp(self.min, self.max)
     }
 
     /// The percentiles, us (zeros when empty).
     pub fn spread(&self) -> Spread {
-        if self.hist.is_empty() {
+        let n = self.len();
+        if n == 0 {
             return Spread::default();
         }
-        // Nearest rank, as [`spread`]: the bucket of the value at rank ceil(q n), reported as
-        // its lowest equivalent value, clamped to the exact extremes.
-        let q = |p: f64| {
-            let v = self.hist.value_at_quantile(p);
-            (self.hist.lowest_equivalent(v) as f64 * 1e-3).clamp(self.min.max(0.0), self.max)
-        };
+        let rank = |p: f64| ((p * n as f64).ceil() as u64).clamp(1, n);
         Spread {
-            p01: q(0.01),
-            p50: q(0.50),
-            p99: q(0.99),
+            p01: self.at_rank(rank(0.01)),
+            p50: self.at_rank(rank(0.50)),
+            p99: self.at_rank(rank(0.99)),
             max: self.max,
             min_value: self.min,
         }
     }
 }
 
-/// Peak resident memory of this process so far, MB (10^6 bytes; `getrusage`'s `ru_maxrss`).
+/// Peak resident memory of this process so far, MB (10^6 bytes): `VmHWM` of
+/// `/proc/self/status`, the high-water mark of this program's own address space. Not
+/// `getrusage`'s `ru_maxrss`: on Linux that carries over the parent's peak across `exec`, so a
+/// program started by a large one reports the parent's.
 pub fn peak_rss_mb() -> f64 {
-    // SAFETY: getrusage fills the struct we pass and nothing else.
-    unsafe {
-        let mut ru: libc::rusage = std::mem::zeroed();
-        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) != 0 {
-            return 0.0;
-        }
-        // Linux reports kilobytes (KiB).
-        ru.ru_maxrss as f64 * 1024.0 * 1e-6
-    }
-}
-
-/// Wait for `child` and return its exit status and its own peak resident memory, MB.
-pub fn wait_with_peak_rss(child: &mut std::process::Child) -> std::io::Result<(i32, f64)> {
-    let mut status = 0;
-    // SAFETY: wait4 on our own child's pid, filling the two out-parameters we pass.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let pid = child.id() as libc::pid_t;
-    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
-    if r != pid {
-        return Err(std::io::Error::last_os_error());
-    }
-    let code = if libc::WIFEXITED(status) {
-        libc::WEXITSTATUS(status)
-    } else {
-        -1
-    };
-    Ok((code, ru.ru_maxrss as f64 * 1024.0 * 1e-6))
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(0.0, |kib| kib * 1024.0 * 1e-6)
 }
 
 /// CPU time of this process so far (user + system), s.

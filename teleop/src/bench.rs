@@ -171,7 +171,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Which::All { write } => {
             let mut md = String::new();
             let _ = writeln!(md, "# Benchmarks\n");
-            let _ = writeln!(md, "Refreshed by `cargo run --release -p teleop -- bench all` (about 5 minutes). Each section also runs alone (`teleop bench sim`, `loop`, `lockstep`, `channel`, `live`). Figures are medians over repetitions with their spread as [min, max]; nothing here is a timed test.\n");
+            let _ = writeln!(md, "Refreshed by `cargo run --release -p teleop -- bench all` (about 15 minutes). Each section also runs alone (`teleop bench sim`, `loop`, `lockstep`, `channel`, `live`, `pairs`, `memory`). Figures are medians over repetitions with their spread as [min, max]; nothing here is a timed test.\n");
             let _ = writeln!(md, "Machine: {}\n", machine());
             md += &bench_sim(50)?;
             md += &bench_loop(10.0)?;
@@ -247,9 +247,39 @@ fn bench_pairs(counts: &[usize], seconds: f64) -> Result<String> {
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
+    // And ten pairs in lockstep: each must equal its offline twin bit for bit.
+    {
+        let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={seconds:?}")])?;
+        let loaded = LoadedScenario::new(sc, "bench".into());
+        let dir = std::env::temp_dir().join(format!(
+            "teleop-bench-pairs-{}-lockstep",
+            std::process::id()
+        ));
+        let launch = run::Launch {
+            clock: ClockMode::Lockstep,
+            ..run::Launch::new(&loaded.scenario, run::fresh_session())
+        };
+        match run::run_pairs(&loaded, &launch, 10, &dir, false) {
+            Ok((r, err)) => {
+                let _ = writeln!(
+                    md,
+                    "\nLockstep, 10 pairs: {} of 10 equal to their offline twins bit for bit, {:.1} s of wall time for {seconds} s simulated each; emulator CPU {:.0} % of a core, peak {:.0} MB{}.",
+                    r.each.iter().filter(|p| p.identical).count(),
+                    r.wall_time_s,
+                    r.emulator_cpu_pct,
+                    r.emulator_peak_rss_mb,
+                    err.map_or(String::new(), |e| format!("; failed: {e:#}")),
+                );
+            }
+            Err(e) => {
+                let _ = writeln!(md, "\nLockstep, 10 pairs: failed: {e:#}");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
     let _ = writeln!(
         md,
-        "\nCommand: `teleop bench pairs --pairs {}` (one case: `teleop run --pairs N`).\n",
+        "\nCommand: `teleop bench pairs --pairs {}` (one case: `teleop run --pairs N`, `--clock lockstep` for the last).\n",
         counts
             .iter()
             .map(|c| c.to_string())
@@ -259,17 +289,16 @@ fn bench_pairs(counts: &[usize], seconds: f64) -> Result<String> {
     Ok(md)
 }
 
-/// Peak resident memory of `teleop sim` runs (each a child process, its own peak from
-/// `wait4`) and of `teleop run`s (each program's own peak, from its JSON report) of the
-/// given lengths. Rows are logged every 100 ticks offline (864 001 rows a simulated day) and
-/// every 10 in real time (the paper's default).
+/// Peak resident memory of `teleop sim` runs and of `teleop run`s (each program's own
+/// peak, `peak_rss_mb` in its JSON report) of the given lengths. Rows are logged every 100 ticks
+/// offline (864 001 rows a simulated day) and every 10 in real time (the paper's default).
 fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
     let mut md = String::from(
-        "## 6. Memory: bounded by the delays, not the run's length
+        "## 7. Memory: bounded by the delays, not the run's length
 
 ",
     );
-    let _ = writeln!(md, "Goal: peak memory independent of a run's duration. Offline: `teleop sim --no-plots --set run.duration_s=D --set run.log_every=100` (the continuous model; `trajectory.csv` and `run.mcap` written as it goes), its peak resident set from `wait4`. Real time: `teleop run --no-plots --set run.duration_s=D`, each program's own peak (`peak_rss_mb` in `master.json`, `slave.json`, `channel.json`).
+    let _ = writeln!(md, "Goal: peak memory independent of a run's duration. Offline: `teleop sim --no-plots --set run.duration_s=D --set run.log_every=100` (the continuous model; `trajectory.csv` and `run.mcap` written as it goes), its own peak (`peak_rss_mb` in `summary.json`, the process's `VmHWM`). Real time: `teleop run --no-plots --set run.duration_s=D`, each program's own peak (`peak_rss_mb` in `master.json`, `slave.json`, `channel.json`).
 ");
     let _ = writeln!(md, "| run | simulated length | logged rows | peak memory (MB) | files written (MB) | wall time (s) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
@@ -286,17 +315,20 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
     for &d in offline_s {
         let dir = std::env::temp_dir().join(format!("teleop-bench-mem-{}-{d}", std::process::id()));
         let started = Instant::now();
-        let mut child = Command::new(std::env::current_exe()?)
+        let status = Command::new(std::env::current_exe()?)
             .args(["sim", "--no-plots", "--set"])
             .arg(format!("run.duration_s={d:?}"))
             .args(["--set", "run.log_every=100", "--out"])
             .arg(&dir)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
-            .spawn()?;
-        let (code, peak) = net::stats::wait_with_peak_rss(&mut child)?;
+            .status()?;
         let wall = started.elapsed().as_secs_f64();
-        anyhow::ensure!(code == 0, "teleop sim of {d} s exited with {code}");
+        anyhow::ensure!(status.success(), "teleop sim of {d} s: {status}");
+        let peak = net::files::read_json::<serde_json::Value>(&dir.join("summary.json"))
+            .ok()
+            .and_then(|v| v["peak_rss_mb"].as_f64())
+            .unwrap_or(f64::NAN);
         let rows = (d * 1000.0 / 100.0).round() as u64 + 1;
         let _ = writeln!(
             md,
@@ -1108,25 +1140,23 @@ to the other processes; `plain` wakes about 100 us late (the kernel's default ti
 or more of the ticks are late by more than 100 us. The tails (several ms) are the
 VM's virtual CPUs stalling, with three busy processes on two cores.
 
-**Channel emulator capacity (goal 100 streams with p99 <= 1 ms: not met; 2 and 10 streams:
-met).** Profiled with `perf record -g -p <emulator pid>` during `teleop bench channel --streams
-50`, before the changes below: a third of the emulator's time is the kernel switching threads (Zenoh's receive and
-transmit tasks waking each other, our schedulers' waits), about 15 % Zenoh's routing matching
-each message's key against the subscriptions (`Resource::get_matches`, `keyexpr::try_from`,
-`intersects`), and little in our own code. Done: one scheduler per direction, each publishing
-every sample due within 20 us of its head after one wake-up; an arriving sample wakes its
-scheduler only when it becomes the head of its line (a wake-up is a system call); publication
-not express, so Zenoh batches only under back-pressure (express, every message was its own
-write and wake-up: at 10 streams p99 1.4 ms against 0.3 ms, at 50 streams seconds behind
-against a few ms); the load generator's publications batched the same way (one thread sending
-100 unbatched messages a millisecond measured the generator). Tried and not kept: declared key
-expressions for the emulator's publishers (Zenoh caches their routes; no difference measurable through
-the noise), and for the generator's (the emulator's receive task still matched every incoming
-message: `Resource::get_matches` with its key parsing and comparisons was 40-50 % of the
-emulator's time at 100 streams with or without). What is left is Zenoh's per-message cost, about 10 us of CPU a message in and out
-on this VM, so 100 000 messages a second each way need the two cores the generator also uses:
-at 100 streams nothing is lost and the median stays near 0.2 ms, but the tail is milliseconds
-and the generator's own receive falls behind (end-to-end seconds). The next step would be one
-message per direction per tick carrying many streams' samples, which changes the wire
-contract of the arms.
+**Channel emulator capacity (goal 100 streams with p50 <= 0.2 ms, p99 <= 1 ms: met on a calm VM,
+not with a real-time run beside it).** Profiled with `perf record -g -p <emulator pid>` during
+`teleop bench channel --streams 100`: the largest part, 40-50 % of the emulator's time, was
+Zenoh's receive task matching every incoming message's key against the subscriptions
+(`Resource::get_matches`, `keyexpr::try_from`, `intersects`): an undeclared key has no cached
+route, and the emulator subscribes to one wildcard over every stream. Declaring each stream's
+key expression in the emulator when its first sample arrives (the arms' two at once) removed
+it from the profile and cut the emulator's CPU at 100 streams from 195 % to 58 % of a core in
+back-to-back runs (46 % on the calm run of section 4); the load generator declares the keys it receives on the same way. The rest: one
+scheduler per direction, each publishing every sample due within 20 us of its head after one
+wake-up; an arriving sample wakes its scheduler only when it becomes the head of its line (a
+wake-up is a system call); publication not express, so Zenoh batches only under back-pressure
+(express, every message was its own write and wake-up: at 10 streams p99 1.4 ms against
+0.3 ms, at 50 streams seconds behind); the load generator's publications batched the same way
+(one thread sending 100 unbatched messages a millisecond measured the generator). Tried and
+not kept: declaring the publishers' key expressions (no difference measurable). What is left
+is the kernel switching threads (Zenoh's receive and transmit tasks, our schedulers) and
+Zenoh's per-message cost; with a real-time run beside the benchmark the p99 at 100 streams was
+2-14 ms in runs the same day.
 "#;

@@ -81,6 +81,9 @@ pub struct SimSummary {
     pub faults: common::metrics::Faults,
     /// Wall-clock time of the simulation itself (not of writing files), s.
     pub wall_time_s: f64,
+    /// Peak resident memory of the process, MB.
+    #[serde(default)]
+    pub peak_rss_mb: f64,
     /// Where it came from.
     pub provenance: Provenance,
 }

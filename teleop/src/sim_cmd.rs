@@ -186,6 +186,7 @@ pub fn simulate_to_dir(
         metrics,
         faults,
         wall_time_s,
+        peak_rss_mb: net::stats::peak_rss_mb(),
         provenance: Provenance::of(loaded),
     };
     net::files::write_json(&dir.join("summary.json"), &summary)?;
