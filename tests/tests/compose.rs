@@ -460,9 +460,10 @@ fn a_partitioned_slave_container_recovers() {
     // slave's samples sent before the cut, due up to Ts later) went out on time: the cut
     // destination blocks only its own direction's scheduler. Before the schedulers were split
     // per direction these waited behind the blocked publications (emulator error p99 about 3 s).
-    // Bound: 5 ms, against a normal p99 of 0.3-1.4 ms measured by `teleop bench loop` and the
-    // uncut parts of these runs on this VM (its stalls make the tail), so a wait behind the
-    // dead link (seconds) fails it and the VM's stalls do not.
+    // Bound: the relay's lead (250 ms), the error beyond which a sample misses its tick.
+    // Measured p99 1.35 ms alone and 6.9 ms beside another compose run in the suite (the VM's
+    // stalls, up to 135 ms seen, make the tail): a wait behind the dead link (seconds) fails
+    // it, a stall does not.
     let cut_end_ns = cut_at_ns + 2_000_000_000;
     let lead_ns = (num(&json(&dir.join("channel.json")), "lead_us") * 1e3) as u64;
     let mut held: Vec<f64> =
@@ -492,7 +493,8 @@ fn a_partitioned_slave_container_recovers() {
         held[held.len() - 1]
     );
     assert!(
-        p99 < 5_000.0,
-        "samples for the healthy master waited behind the cut slave: p99 {p99:.0} us"
+        p99 < lead_ns as f64 * 1e-3,
+        "samples for the healthy master waited behind the cut slave: p99 {p99:.0} us (lead {} us)",
+        lead_ns as f64 * 1e-3
     );
 }
