@@ -81,6 +81,21 @@ pub struct RunArgs {
     pub pairs: usize,
 }
 
+impl RunArgs {
+    /// The launch these flags ask for, of `sc` under `session` (without the live view).
+    fn launch(&self, sc: &common::scenario::Scenario, session: String) -> Launch {
+        Launch {
+            start_timeout_s: self.start_timeout_s,
+            sleep: self.sleep,
+            port: self.port,
+            tls: self.tls.clone(),
+            clock: self.clock,
+            relay_lead_s: self.relay_lead_s,
+            ..Launch::new(sc, session)
+        }
+    }
+}
+
 pub fn run(args: RunArgs) -> Result<()> {
     let loaded = args.scenario.load()?;
     let sc = &loaded.scenario;
@@ -97,6 +112,12 @@ pub fn run(args: RunArgs) -> Result<()> {
         ))
         .into());
     }
+    if let Some(tls) = &args.tls {
+        // Refuse a folder without every program's files before anything is written.
+        for who in net::secure::Identity::ALL {
+            who.files(tls).check()?;
+        }
+    }
     if args.pairs > 1 {
         if args.live.is_some() {
             return Err(net::exit::BadInput(
@@ -110,12 +131,6 @@ pub fn run(args: RunArgs) -> Result<()> {
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
     );
-    if let Some(tls) = &args.tls {
-        // Refuse a folder without every program's files before anything is written.
-        for who in net::secure::Identity::ALL {
-            who.files(tls).check()?;
-        }
-    }
     if let Some(addr) = &args.live {
         // Refuse an address that cannot be served before anything starts (the emulator binds
         // it again a moment later).
@@ -124,13 +139,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     }
     let launch = Launch {
         live: args.live.clone(),
-        start_timeout_s: args.start_timeout_s,
-        sleep: args.sleep,
-        port: args.port,
-        tls: args.tls.clone(),
-        clock: args.clock,
-        relay_lead_s: args.relay_lead_s,
-        ..Launch::new(sc, session)
+        ..args.launch(sc, session)
     };
     let summary = run_to_dir(&loaded, &dir, &launch)?;
     print_run_summary(&summary);

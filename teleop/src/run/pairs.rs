@@ -60,11 +60,6 @@ pub struct PairsReport {
 pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Path) -> Result<()> {
     let sc = &loaded.scenario;
     let n = args.pairs;
-    if let Some(tls) = &args.tls {
-        for who in net::secure::Identity::ALL {
-            who.files(tls).check()?;
-        }
-    }
     println!(
         "{}: {n} pairs (sessions {base}-0 .. {base}-{}) through one channel emulator; {} s of {} time",
         sc.name,
@@ -72,15 +67,7 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
         sc.duration_s,
         args.clock.name()
     );
-    let launch = Launch {
-        start_timeout_s: args.start_timeout_s,
-        sleep: args.sleep,
-        port: args.port,
-        tls: args.tls.clone(),
-        clock: args.clock,
-        relay_lead_s: args.relay_lead_s,
-        ..Launch::new(sc, base.to_string())
-    };
+    let launch = args.launch(sc, base.to_string());
     let (report, run_error) = run_pairs(loaded, &launch, n, dir, true)?;
     println!(
         "{} of {n} pairs within the real-time tolerance of their offline twins ({} mm{}); emulator CPU {:.0} % of a core, peak {:.1} MB; busiest arm {:.0} %; {:.1} s wall time",
