@@ -89,12 +89,17 @@ pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> Result<()> {
 
 /// Read every row of `path`; an error names the file and the line.
 pub fn read_csv<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("opening {}", path.display()))?;
-    r.deserialize()
+    csv_rows(path)?.collect()
+}
+
+/// The rows of a CSV file one at a time, each checked as it is read (a file of any length
+/// in bounded memory); an error names the file and the row.
+pub fn csv_rows<T: DeserializeOwned>(path: &Path) -> Result<impl Iterator<Item = Result<T>>> {
+    let r = csv::Reader::from_path(path).with_context(|| format!("opening {}", path.display()))?;
+    let path = path.to_path_buf();
+    Ok(r.into_deserialize()
         .enumerate()
-        .map(|(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2)))
-        .collect()
+        .map(move |(i, row)| row.with_context(|| format!("{}: row {}", path.display(), i + 2))))
 }
 
 #[cfg(test)]

@@ -298,7 +298,7 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
 
 ",
     );
-    let _ = writeln!(md, "Goal: peak memory independent of a run's duration. Offline: `teleop sim --no-plots --set run.duration_s=D --set run.log_every=100` (the continuous model; `trajectory.csv` and `run.mcap` written as it goes), its own peak (`peak_rss_mb` in `summary.json`, the process's `VmHWM`). Real time: `teleop run --no-plots --set run.duration_s=D`, each program's own peak (`peak_rss_mb` in `master.json`, `slave.json`, `channel.json`).
+    let _ = writeln!(md, "Goal: peak memory independent of a run's duration. Offline: `teleop sim --no-plots --set run.duration_s=D --set run.log_every=100` (the continuous model; `trajectory.csv` and `run.mcap` written as it goes), its own peak (`peak_rss_mb` in `summary.json`, the process's `VmHWM`). Real time: `teleop run --no-plots --set run.duration_s=D`, each program's own peak (`peak_rss_mb` in `master.json`, `slave.json`, `channel.json`, and `summary.json` for `teleop run` itself, which merges the logs and judges the run against its offline twin).
 ");
     let _ = writeln!(md, "| run | simulated length | logged rows | peak memory (MB) | files written (MB) | wall time (s) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
@@ -341,12 +341,19 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
     for &d in realtime_s {
         let sc = Scenario::from_toml_str(PAPER_TOML, &[format!("run.duration_s={d:?}")])?;
         let rows = sc.steps / sc.log_every + 1;
-        let loaded = LoadedScenario::new(sc, "bench".into());
         let dir =
             std::env::temp_dir().join(format!("teleop-bench-memrt-{}-{d}", std::process::id()));
-        let launch = run::Launch::new(&loaded.scenario, run::fresh_session());
         let started = Instant::now();
-        let s = run::run_to_dir(&loaded, &dir, &launch)?;
+        // Its own process, so that its peak is the front door's (the judging of the run
+        // against its offline twin), not this benchmark's.
+        let status = Command::new(std::env::current_exe()?)
+            .args(["run", "--no-plots", "--set"])
+            .arg(format!("run.duration_s={d:?}"))
+            .arg("--out")
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()?;
         let wall = started.elapsed().as_secs_f64();
         let peak = |file: &str| -> f64 {
             net::files::read_json::<serde_json::Value>(&dir.join(file))
@@ -356,13 +363,14 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
         };
         let _ = writeln!(
             md,
-            "| `teleop run`: master / slave / emulator | {} | {rows} | {:.1} / {:.1} / {:.1} | {:.0} | {wall:.1}{} |",
+            "| `teleop run`: master / slave / emulator / teleop | {} | {rows} | {:.1} / {:.1} / {:.1} / {:.1} | {:.0} | {wall:.1}{} |",
             human_s(d),
             peak("master.json"),
             peak("slave.json"),
             peak("channel.json"),
+            peak("summary.json"),
             dir_size_mb(&dir),
-            if s.head.completed { "" } else { " (did not complete)" }
+            if status.success() { "" } else { " (did not complete)" }
         );
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -90,15 +90,6 @@ impl Writer {
     }
 }
 
-/// Write rows to `path`.
-pub fn write(path: &Path, rows: &[TrajectoryRow]) -> Result<()> {
-    let mut w = Writer::create(path)?;
-    for r in rows {
-        w.write(r)?;
-    }
-    w.finish()
-}
-
 /// Read rows back from `path`, checking the header and every value.
 pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>> {
     let mut r =

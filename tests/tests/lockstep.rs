@@ -250,3 +250,95 @@ fn ten_pairs_through_one_emulator_each_equal_the_offline_run() {
     }
     assert_eq!(sessions.len(), 10, "each pair has its own session");
 }
+
+/// `teleop collect` judges a run folder against its offline twin from the files alone (the
+/// arms' logs merged and compared row by row, the channel's records matched sample by
+/// sample): a lockstep run's folder is identical; one position moved by 1 mm in `master.csv`
+/// is one differing row of 1 mm; one sample's fate changed in `channel.csv` is one differing
+/// sample, named; a `slave.csv` one row short is refused naming both lengths, and leaves the
+/// folder's `trajectory.csv` as it was.
+#[test]
+fn collect_finds_one_moved_position_one_changed_fate_and_a_short_log() {
+    use common::channel::Fate;
+    use net::arm_node::ArmRow;
+    use net::files::{read_csv, write_csv};
+    let _rt = tests::realtime_guard();
+    let dir = scratch("collect-judge");
+    let d = dir.to_str().unwrap();
+    assert_success(&teleop(&[
+        "run",
+        "--clock",
+        "lockstep",
+        "--no-plots",
+        "--set",
+        "run.duration_s=3.0",
+        "--out",
+        d,
+    ]));
+    let collect = || teleop(&["collect", "--no-plots", d]);
+    assert_success(&collect());
+    let s = json(&dir.join("summary.json"));
+    assert_run_matches_offline(&s);
+    assert_eq!(s["offline_comparison"]["rows_differing"], 0);
+    assert_eq!(s["offline_comparison"]["max_deviation_m"], 0.0);
+    let identical_rows = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+
+    let mut m: Vec<ArmRow> = read_csv(&dir.join("master.csv")).unwrap();
+    m[100].x1_m += 1e-3;
+    write_csv(&dir.join("master.csv"), &m).unwrap();
+    let mut c: Vec<ChannelRecord> = read_csv(&dir.join("channel.csv")).unwrap();
+    let k = c
+        .iter()
+        .position(|r| r.direction == "slave_to_master" && r.seq == 1234)
+        .unwrap();
+    assert_eq!(c[k].fate, Fate::Delivered);
+    c[k].fate = Fate::LostRandom;
+    write_csv(&dir.join("channel.csv"), &c).unwrap();
+    assert_success(&collect());
+    let o = &json(&dir.join("summary.json"))["offline_comparison"];
+    assert_eq!(o["identical"], false, "{o}");
+    assert_eq!(o["rows_differing"], 1, "{o}");
+    // (x + 1e-3) - x is 1e-3 to within a few ulps of x (0.1-1 m).
+    let dev = o["max_deviation_m"].as_f64().unwrap();
+    assert!((dev - 1e-3).abs() < 1e-12, "{o}");
+    assert_eq!(o["channel_identical"], false, "{o}");
+    assert_eq!(o["channel_differing"], 1, "{o}");
+    let first = o["first_channel_difference"].as_str().unwrap();
+    assert!(
+        first.starts_with("(\"slave_to_master\", 1234): run Some"),
+        "{first}"
+    );
+    let moved_rows = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let changed: Vec<usize> = identical_rows
+        .lines()
+        .zip(moved_rows.lines())
+        .enumerate()
+        .filter(|(_, (a, b))| a != b)
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(
+        changed,
+        vec![101],
+        "only the moved row (after the header) changes"
+    );
+
+    let sl: Vec<ArmRow> = read_csv(&dir.join("slave.csv")).unwrap();
+    let n = sl.len();
+    write_csv(&dir.join("slave.csv"), &sl[..n - 1]).unwrap();
+    let out = collect();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "master.csv has {n} rows but slave.csv has {}",
+            n - 1
+        )),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("trajectory.csv")).unwrap(),
+        moved_rows,
+        "a refused folder keeps its trajectory.csv"
+    );
+    assert!(!dir.join("trajectory.csv.tmp").exists());
+}

@@ -1,7 +1,6 @@
 //! `teleop collect DIR`: the run folder of a distributed run started by hand or by compose.
 
 use super::summary::summarize;
-use crate::trajectory;
 use anyhow::{bail, Result};
 use channel_emulator::ChannelReport;
 use net::files::read_json;
@@ -37,8 +36,7 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     }
     .load()?;
     let channel: ChannelReport = read_json(&dir.join("channel.json"))?;
-    let (summary, rows) = summarize(dir, &loaded, &channel.session, None)?;
-    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    let summary = summarize(dir, &loaded, &channel.session, None)?;
     net::files::write_json(&dir.join("summary.json"), &summary)?;
     super::print_run_summary(&summary);
     if !args.no_plots {

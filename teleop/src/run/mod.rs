@@ -10,6 +10,7 @@
 //! - `healthcheck`: `teleop healthcheck`, compose's readiness probe.
 
 mod collect;
+mod compare;
 mod healthcheck;
 pub mod pairs;
 mod summary;
@@ -22,7 +23,6 @@ pub use summary::{summarize, RunSummary};
 pub use supervise::{run_children, run_pairs_children, Launch};
 
 use crate::output::{self, Provenance};
-use crate::trajectory;
 use anyhow::Result;
 use net::clock::SleepStrategy;
 use net::files::read_json;
@@ -259,8 +259,7 @@ pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Resul
         return Err(e);
     }
     let wall_time_s = started.elapsed().as_secs_f64();
-    let (summary, rows) = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
-    trajectory::write(&dir.join("trajectory.csv"), &rows)?;
+    let summary = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
     net::files::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)
 }

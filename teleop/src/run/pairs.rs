@@ -4,7 +4,6 @@
 
 use super::{print_run_summary, summarize, write_incomplete_summary, Launch, RunArgs};
 use crate::output;
-use crate::trajectory;
 use anyhow::Result;
 use common::metrics::REAL_TIME_TOLERANCE_M;
 use net::node::StopFlag;
@@ -138,8 +137,7 @@ pub fn run_pairs(
     let mut each = Vec::new();
     for (session, folder) in &pairs {
         let judged = match &run_error {
-            None => summarize(folder, loaded, session, Some(wall_time_s)).and_then(|(s, rows)| {
-                trajectory::write(&folder.join("trajectory.csv"), &rows)?;
+            None => summarize(folder, loaded, session, Some(wall_time_s)).and_then(|s| {
                 net::files::write_json(&folder.join("summary.json"), &s)?;
                 Ok(s)
             }),

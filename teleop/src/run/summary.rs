@@ -2,16 +2,14 @@
 //! timing, the channel's figures per direction, and the comparison against the offline
 //! sampled-delay run of the same scenario.
 
+use super::compare::compare_with_offline;
 use crate::output::{self, Provenance};
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use channel_emulator::ChannelReport;
-use common::channel::ChannelRecord;
-use common::metrics::metrics_from_rows;
-use common::metrics::{max_deviation_m, RunMetrics};
-use common::scenario::Scenario;
-use common::sim::{simulate, DelayModel, TrajectoryRow};
-use net::arm_node::{ArmReport, ArmRow};
-use net::files::{read_csv, read_json};
+use common::metrics::RunMetrics;
+use common::sim::DelayModel;
+use net::arm_node::ArmReport;
+use net::files::read_json;
 use net::scenario_args::LoadedScenario;
 use net::wire::ClockMode;
 use serde::Serialize;
@@ -186,31 +184,9 @@ pub struct RunSummary {
     pub secure: bool,
     /// Where it came from.
     pub provenance: Provenance,
-}
-
-/// Join the arms' logs into trajectory rows on their common grid.
-pub fn merge(sc: &Scenario, master: &[ArmRow], slave: &[ArmRow]) -> Result<Vec<TrajectoryRow>> {
-    if master.len() != slave.len() {
-        bail!(
-            "master.csv has {} rows but slave.csv has {}",
-            master.len(),
-            slave.len()
-        );
-    }
-    master
-        .iter()
-        .zip(slave)
-        .map(|(m, s)| {
-            if m.step != s.step {
-                bail!(
-                    "master and slave logs disagree on the grid: step {} vs {}",
-                    m.step,
-                    s.step
-                );
-            }
-            Ok(TrajectoryRow::from_sides(sc, &m.side_row(), &s.side_row()))
-        })
-        .collect()
+    /// Peak resident memory of the process that judged the run and wrote this summary
+    /// (`teleop run` or `teleop collect`), MB.
+    pub peak_rss_mb: f64,
 }
 
 fn direction(
@@ -248,59 +224,21 @@ fn direction(
     }
 }
 
-/// How many samples differ in the model's columns between a run's records and the offline
-/// model's (a sample only one of them has counts too), and the first that does.
-fn channel_differences(run: &[ChannelRecord], offline: &[ChannelRecord]) -> (u64, Option<String>) {
-    use std::collections::BTreeMap;
-    let by_key = |v: &[ChannelRecord]| -> BTreeMap<(String, u64), ChannelRecord> {
-        v.iter()
-            .map(|r| ((r.direction.clone(), r.seq), r.clone()))
-            .collect()
-    };
-    let (a, b) = (by_key(run), by_key(offline));
-    let mut n = 0;
-    let mut first = None;
-    for key in a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))) {
-        let (x, y) = (a.get(key), b.get(key));
-        if x.map(|r| r.model_part()) != y.map(|r| r.model_part()) {
-            n += 1;
-            first.get_or_insert_with(|| format!("{key:?}: run {x:?}, offline {y:?}"));
-        }
-    }
-    (n, first)
-}
-
-/// Rows that differ in any column, bit for bit (a missing row counts as differing).
-fn rows_differing(a: &[TrajectoryRow], b: &[TrajectoryRow]) -> u64 {
-    let bits = |r: &TrajectoryRow| crate::trajectory::fields(r).map(f64::to_bits);
-    a.len().abs_diff(b.len()) as u64
-        + a.iter().zip(b).filter(|(x, y)| bits(x) != bits(y)).count() as u64
-}
-
-/// Build the summary of a finished distributed run in `dir`.
+/// Build the summary of a finished distributed run in `dir` and write its `trajectory.csv`
+/// (the arms' logs merged), judging it against the offline run row by row
+/// ([`super::compare`]: memory bounded by the delays, not by the run's length).
 pub fn summarize(
     dir: &Path,
     loaded: &LoadedScenario,
     session: &str,
     wall_time_s: Option<f64>,
-) -> Result<(RunSummary, Vec<TrajectoryRow>)> {
+) -> Result<RunSummary> {
     let sc = &loaded.scenario;
-    let m_rows: Vec<ArmRow> = read_csv(&dir.join("master.csv"))?;
-    let s_rows: Vec<ArmRow> = read_csv(&dir.join("slave.csv"))?;
     let m_rep: ArmReport = read_json(&dir.join("master.json"))?;
     let s_rep: ArmReport = read_json(&dir.join("slave.json"))?;
     let c_rep: ChannelReport = read_json(&dir.join("channel.json"))?;
-    let channel: Vec<ChannelRecord> = read_csv(&dir.join("channel.csv"))?;
-    let rows = merge(sc, &m_rows, &s_rows)?;
-    let metrics = metrics_from_rows(sc, &rows, s_rep.contact);
-    let offline = simulate(sc, DelayModel::Sampled).context("the offline comparison run")?;
-    let max_dev = max_deviation_m(
-        rows.iter().map(|r| (r.x_m, r.x_s)),
-        offline.rows.iter().map(|r| (r.x_m, r.x_s)),
-    );
-    let (channel_differing, first_channel_difference) =
-        channel_differences(&channel, &offline.channel);
-    let differing = rows_differing(&rows, &offline.rows);
+    let cmp = compare_with_offline(dir, sc, s_rep.contact)?;
+    let metrics = cmp.metrics;
     let completed = m_rep.completed && s_rep.completed && c_rep.completed;
     let real = c_rep.clock == ClockMode::Real;
     let summary = RunSummary {
@@ -327,19 +265,20 @@ pub fn summarize(
             slave_saturated_ticks: s_rep.saturated_ticks,
         },
         offline_comparison: OfflineComparison {
-            identical: differing == 0,
-            rows_differing: differing,
-            channel_identical: channel_differing == 0,
-            channel_differing,
-            first_channel_difference,
-            max_deviation_m: max_dev,
-            rms_error_ratio: metrics.tracking.rms_m / offline.metrics.tracking.rms_m,
-            offline_rms_m: offline.metrics.tracking.rms_m,
+            identical: cmp.rows_differing == 0,
+            rows_differing: cmp.rows_differing,
+            channel_identical: cmp.channel_differing == 0,
+            channel_differing: cmp.channel_differing,
+            first_channel_difference: cmp.first_channel_difference,
+            max_deviation_m: cmp.max_deviation_m,
+            rms_error_ratio: metrics.tracking.rms_m / cmp.offline_metrics.tracking.rms_m,
+            offline_rms_m: cmp.offline_metrics.tracking.rms_m,
         },
         wall_time_s,
         session: session.to_string(),
         secure: c_rep.secure,
         provenance: Provenance::of(loaded),
+        peak_rss_mb: net::stats::peak_rss_mb(),
     };
-    Ok((summary, rows))
+    Ok(summary)
 }
