@@ -196,7 +196,7 @@ pub(super) fn figures(d: &RunData) -> Result<Vec<Figure>> {
             let path = d.dir.join(format!("{side}.csv"));
             if let Ok(rows) = net::files::read_csv::<net::arm_node::ArmRow>(&path) {
                 s.push(line(
-                    &format!("{side}"),
+                    &side.to_string(),
                     color,
                     rows.iter().map(|r| (r.t_s, r.lateness_us)).collect(),
                 ));
