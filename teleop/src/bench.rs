@@ -289,6 +289,14 @@ fn bench_pairs(counts: &[usize], seconds: f64) -> Result<String> {
     Ok(md)
 }
 
+/// `peak_rss_mb` of a program's JSON report (NaN when it is missing).
+fn peak_rss_mb_in(report: &std::path::Path) -> f64 {
+    net::files::read_json::<serde_json::Value>(report)
+        .ok()
+        .and_then(|v| v["peak_rss_mb"].as_f64())
+        .unwrap_or(f64::NAN)
+}
+
 /// Peak resident memory of `teleop sim` runs and of `teleop run`s (each program's own
 /// peak, `peak_rss_mb` in its JSON report) of the given lengths. Rows are logged every 100 ticks
 /// offline (864 001 rows a simulated day) and every 10 in real time (the paper's default).
@@ -325,10 +333,7 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
             .status()?;
         let wall = started.elapsed().as_secs_f64();
         anyhow::ensure!(status.success(), "teleop sim of {d} s: {status}");
-        let peak = net::files::read_json::<serde_json::Value>(&dir.join("summary.json"))
-            .ok()
-            .and_then(|v| v["peak_rss_mb"].as_f64())
-            .unwrap_or(f64::NAN);
+        let peak = peak_rss_mb_in(&dir.join("summary.json"));
         let rows = (d * 1000.0 / 100.0).round() as u64 + 1;
         let _ = writeln!(
             md,
@@ -355,12 +360,7 @@ fn bench_memory(offline_s: &[f64], realtime_s: &[f64]) -> Result<String> {
             .stderr(Stdio::null())
             .status()?;
         let wall = started.elapsed().as_secs_f64();
-        let peak = |file: &str| -> f64 {
-            net::files::read_json::<serde_json::Value>(&dir.join(file))
-                .ok()
-                .and_then(|v| v["peak_rss_mb"].as_f64())
-                .unwrap_or(f64::NAN)
-        };
+        let peak = |file: &str| peak_rss_mb_in(&dir.join(file));
         let _ = writeln!(
             md,
             "| `teleop run`: master / slave / emulator / teleop | {} | {rows} | {:.1} / {:.1} / {:.1} / {:.1} | {:.0} | {wall:.1}{} |",
