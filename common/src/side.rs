@@ -129,11 +129,36 @@ impl ArmSide {
         t_s: f64,
         state: &SideState,
         dt_s: f64,
+        remote: impl FnMut(f64) -> StepInput,
+    ) -> SideState {
+        let f0 = self
+            .controller
+            .kinematics
+            .frame(state.q_rad(), state.qd_rad_s());
+        self.step_from(t_s, state, &f0, dt_s, remote)
+    }
+
+    /// [`step`](Self::step) with the frame of `state` already made (`f0`, what the tick
+    /// computed for its outputs): RK4's first stage is at `state` itself, so it uses `f0`
+    /// instead of making it again, bit for bit the same.
+    #[inline]
+    pub fn step_from(
+        &self,
+        t_s: f64,
+        state: &SideState,
+        f0: &Frame,
+        dt_s: f64,
         mut remote: impl FnMut(f64) -> StepInput,
     ) -> SideState {
         let ff = rk4::stage_times(t_s, dt_s).map(|t| self.operator.feedforward_n(t));
         let y = rk4::step_indexed(
-            |k, t, y| self.derivative_with(y, &remote(t), ff[k]),
+            |k, t, y| {
+                if k == 0 {
+                    self.derivative_at(f0, state.a_hat(), &remote(t), ff[0])
+                } else {
+                    self.derivative_with(y, &remote(t), ff[k])
+                }
+            },
             t_s,
             &state.0,
             dt_s,
@@ -173,6 +198,11 @@ impl ArmSide {
         self.controller.saturates(&f, state.a_hat(), input)
     }
 
+    /// [`saturates`](Self::saturates) at the frame `f` of a state with estimate `a_hat`.
+    pub fn saturates_at(&self, f: &Frame, a_hat: Vec2, input: &StepInput) -> bool {
+        self.controller.tau_max_nm.is_some() && self.controller.saturates(f, a_hat, input)
+    }
+
     /// Post-step bookkeeping shared by every integrator of a side: projection of `a_hat`.
     #[inline]
     pub fn finish_step(&self, mut y: StateVector) -> SideState {
@@ -188,10 +218,15 @@ impl ArmSide {
             .controller
             .kinematics
             .frame(state.q_rad(), state.qd_rad_s());
-        let u = self.controller.joint_torque(&f, state.a_hat(), input);
+        self.outputs_at(t_s, &f, state.a_hat(), input)
+    }
+
+    /// [`outputs`](Self::outputs) at the frame `f` of a state with estimate `a_hat`.
+    pub fn outputs_at(&self, t_s: f64, f: &Frame, a_hat: Vec2, input: &StepInput) -> SideOutputs {
+        let u = self.controller.joint_torque(f, a_hat, input);
         SideOutputs {
             f_env_n: self.environment.force_n(f.x_m, f.xd_m_s),
-            f_coupling_n: self.controller.coupling_force(&f, input),
+            f_coupling_n: self.controller.coupling_force(f, input),
             x_m: f.x_m,
             xd_m_s: f.xd_m_s,
             tau_nm: self.controller.paper_torque(u),

@@ -15,6 +15,7 @@
 //! ([`released_by`]), and the receiver holds the released sample with the highest sequence
 //! number.
 
+use crate::arm::Frame;
 use crate::coupling::{self, CouplingLaw, Payload, PortObserver, StepInput, WaveBudget};
 use crate::delay::DelayLine;
 use crate::environment::{ContactMeter, ContactStats};
@@ -156,7 +157,8 @@ pub struct LawSignals {
     pub wave_used_j: f64,
     /// The passivity observer's energy in through this port so far, J (every law).
     pub energy_in_j: f64,
-    /// Its energy out through this port so far, J.
+    /// Its energy out through this port so far, net of what the passivity controller
+    /// dissipated (`tdpa`: `E_out - E_pc`; the other laws have no controller), J.
     pub energy_out_j: f64,
     /// The observed energy `E_in(remote, delayed) - E_out + E_pc`, J (after the passivity
     /// controller, `tdpa`; what it would be without one, the other laws).
@@ -229,6 +231,9 @@ pub struct ArmLoop {
     log_every: u64,
     damp: bool,
     state: SideState,
+    /// The frame of `state` (position, Jacobian, velocity): made once a tick, after the
+    /// step, and used by the sample, the outputs and RK4's first stage.
+    frame: Frame,
     monitor: LinkMonitor,
     link: LinkState,
     saturated_ticks: u64,
@@ -253,14 +258,17 @@ struct LawState {
 impl ArmLoop {
     /// `side` of `sc`, at its initial state.
     pub fn new(sc: &Scenario, side: Side) -> ArmLoop {
+        let arm = sc.arm_side(side);
+        let state = sc.side(side).initial_state();
         ArmLoop {
+            frame: frame_of(&arm, &state),
             side,
-            arm: sc.arm_side(side),
+            arm,
             dt_s: sc.dt_s,
             steps: sc.steps,
             log_every: sc.log_every,
             damp: sc.link.on_outage == OnOutage::Damp,
-            state: sc.side(side).initial_state(),
+            state,
             monitor: link_monitor(sc, side.other()),
             link: LinkState::Waiting,
             saturated_ticks: 0,
@@ -304,9 +312,7 @@ impl ArmLoop {
                 state,
             });
         }
-        let kin = self.arm.controller.kinematics;
-        let q = self.state.q_rad();
-        let (x_m, xd_m_s) = (kin.forward(q), kin.jacobian(q) * self.state.qd_rad_s());
+        let (x_m, xd_m_s) = (self.frame.x_m, self.frame.xd_m_s);
         Ok(Sample {
             seq: i,
             t_send_s: t_s,
@@ -346,10 +352,11 @@ impl ArmLoop {
         // The inputs the law uses over this step: the held sample, or in `damp` mode while the
         // link is lost the arm's own state, which switches the coupling off.
         let (mut input, wave_out) = self.step_input(&held, decoupled);
-        let mut out = self.arm.outputs(t, &self.state, &input);
+        let a_hat = self.state.a_hat();
+        let mut out = self.arm.outputs_at(t, &self.frame, a_hat, &input);
         let observed = self.observe(&held, &mut input, &out);
         if observed.f_pc_n != Vec2::zeros() {
-            out = self.arm.outputs(t, &self.state, &input);
+            out = self.arm.outputs_at(t, &self.frame, a_hat, &input);
         }
         if !self.arm.environment.is_empty() {
             self.contact.tick(
@@ -381,18 +388,20 @@ impl ArmLoop {
                 wave_sent_j: e.wave_sent_j,
                 wave_used_j: e.budget.used_j,
                 energy_in_j: e.observer.in_j,
-                energy_out_j: e.observer.out_j,
+                energy_out_j: e.observer.out_j - e.observer.pc_j,
                 energy_observed_j: observed.observed_j,
                 pc_damping_n_s_m: observed.damping_n_s_m,
             },
         });
         if i < self.steps {
-            self.saturated_ticks += self.arm.saturates(&self.state, &input) as u64;
+            self.saturated_ticks += self.arm.saturates_at(&self.frame, a_hat, &input) as u64;
             self.state = if decoupled {
                 self.arm.step_decoupled(t, &self.state, self.dt_s)
             } else {
-                self.arm.step(t, &self.state, self.dt_s, |_| input)
+                self.arm
+                    .step_from(t, &self.state, &self.frame, self.dt_s, |_| input)
             };
+            self.frame = frame_of(&self.arm, &self.state);
             self.stepped += 1;
         }
         self.law.wave_in = input.wave_in;
@@ -412,10 +421,8 @@ impl ArmLoop {
         let mut wave_out = Vec2::zeros();
         if let CouplingLaw::Wave { .. } = self.law() {
             let dt = self.dt_s;
-            let kin = self.arm.controller.kinematics;
-            let q = self.state.q_rad();
             // The wave `begin` sent at this tick, made again from the same state and inputs.
-            wave_out = self.outgoing_wave(kin.forward(q), kin.jacobian(q) * self.state.qd_rad_s());
+            wave_out = self.outgoing_wave(self.frame.x_m, self.frame.xd_m_s);
             let e = &mut self.law.energy;
             e.wave_sent_j += 0.5 * dt * wave_out.norm_squared();
             e.budget.receive(held.taken_wave_sq, dt);
@@ -426,12 +433,7 @@ impl ArmLoop {
             };
         }
         if decoupled {
-            let f = self
-                .arm
-                .controller
-                .kinematics
-                .frame(self.state.q_rad(), self.state.qd_rad_s());
-            input.remote = crate::side::decoupled(&f).remote;
+            input.remote = crate::side::decoupled(&self.frame).remote;
         }
         (input, wave_out)
     }
@@ -499,6 +501,13 @@ impl ArmLoop {
     pub fn energy(&self) -> PortEnergy {
         self.law.energy
     }
+}
+
+/// The frame of a side's state.
+fn frame_of(arm: &ArmSide, state: &SideState) -> Frame {
+    arm.controller
+        .kinematics
+        .frame(state.q_rad(), state.qd_rad_s())
 }
 
 /// The link monitor of the side that receives `from`'s samples.

@@ -99,12 +99,18 @@ proptest! {
         let mut sets = sets;
         sets.push("coupling.law=\"tdpa\"".into());
         let sc = scenario(3.0, &sets);
-        let mut worst = f64::INFINITY;
+        let (mut worst, mut stored) = (f64::INFINITY, f64::INFINITY);
         let mut sink = EveryTick(|m: &SideRow, s: &SideRow| {
             worst = worst.min(m.law.energy_observed_j).min(s.law.energy_observed_j);
+            // Each direction of the channel: what the sender put in so far against what the
+            // receiver let out net of its controller (`passivity.channel` of the summary).
+            stored = stored
+                .min(m.law.energy_in_j - s.law.energy_out_j)
+                .min(s.law.energy_in_j - m.law.energy_out_j);
         });
         simulate_into(&sc, DelayModel::Sampled, &mut sink).expect("finite");
         prop_assert!(worst >= -ROUNDING_J, "observed {worst} J with {sets:?}");
+        prop_assert!(stored >= -ROUNDING_J, "the channel stored {stored} J with {sets:?}");
     }
 }
 
@@ -180,24 +186,41 @@ fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do
             .collect();
         sets.push(format!("coupling.law=\"{law}\""));
         let sc = Scenario::from_toml_str(preset, &sets).unwrap();
-        common::sim::simulate(&sc, DelayModel::Sampled)
+        let m = common::sim::simulate(&sc, DelayModel::Sampled)
             .unwrap()
-            .metrics
-            .stability
-            .empirical
+            .metrics;
+        (
+            m.stability.empirical,
+            m.passivity.expect("the sampled model observes"),
+        )
     };
-    let paper = run("paper");
+    let (paper, _) = run("paper");
     println!("paper: {paper:?}");
     assert!(
         !paper.stable && paper.peak_speed_last5s_m_s > 1.5,
         "{paper:?}"
     );
     for law in ["wave", "tdpa"] {
-        let e = run(law);
+        let (e, p) = run(law);
         println!("{law}: {e:?}");
         assert!(
             e.finite && e.stable && e.peak_speed_last5s_m_s < 1.0,
             "{law}: {e:?}"
         );
+        // And passive as each law counts it, where its controller worked hardest (tdpa's
+        // dissipated 31.6 J at the master, 10.7 J at the slave here).
+        let c = &p.channel;
+        for (what, v) in [
+            ("channel m->s", c.master_to_slave.stored_min_j),
+            ("channel s->m", c.slave_to_master.stored_min_j),
+        ] {
+            assert!(v >= -ROUNDING_J, "{law}: {what} stored min {v} J");
+        }
+        if law == "tdpa" {
+            assert!(p.master.pc_dissipated_j > 1.0, "{p:?}");
+            for v in [p.master.observed_min_j, p.slave.observed_min_j] {
+                assert!(v >= -ROUNDING_J, "tdpa: observed min {v} J");
+            }
+        }
     }
 }

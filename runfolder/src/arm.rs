@@ -80,7 +80,7 @@ pub struct ArmRow {
     /// The passivity observer's energy in through this port so far, J.
     #[serde(default)]
     pub energy_in_j: f64,
-    /// Its energy out through this port so far, J.
+    /// Its energy out through this port so far, net of `tdpa`'s controller, J.
     #[serde(default)]
     pub energy_out_j: f64,
     /// The observed energy (after `tdpa`'s controller), J.

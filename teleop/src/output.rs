@@ -40,7 +40,6 @@ pub fn print_faults(f: &common::metrics::Faults) {
 pub fn print_metrics(m: &RunMetrics) {
     let t = &m.tracking;
     let d = &m.delayed_tracking;
-    let c = &m.stability_condition;
     println!(
         "  tracking |x_m - x_s|          rms {:.4} m  max {:.4} m  last 5 s: rms {:.4} m  max {:.4} m  final [{:+.4}, {:+.4}] m",
         t.rms_m, t.max_m, t.rms_last5s_m, t.max_last5s_m, t.final_m[0], t.final_m[1]
@@ -49,16 +48,57 @@ pub fn print_metrics(m: &RunMetrics) {
         "  delayed  |x_m - x_s(t - Ts)|  rms {:.4} m  max {:.4} m  last 5 s: rms {:.4} m  max {:.4} m",
         d.rms_m, d.max_m, d.rms_last5s_m, d.max_last5s_m
     );
-    println!(
-        "  condition (11): 2 Bm Bs = {:.1} {} Km Ks (Tm_bar^2 + Ts_bar^2) = {:.1}: {}",
-        c.lhs,
-        if c.holds { ">" } else { "<=" },
-        c.rhs,
-        if c.holds { "holds" } else { "does NOT hold" }
-    );
+    print_stability(m);
     let e = &m.estimates;
     println!(
         "  slave a_hat final [{:.3}, {:.3}] N m, true a [{:.3}, {:.3}] N m",
         e.slave_a_hat_final[0], e.slave_a_hat_final[1], e.slave_a_true[0], e.slave_a_true[1]
     );
+}
+
+/// The law, its analytic conditions (or why it needs none), the empirical verdict, and each
+/// port's and direction's energy figures.
+fn print_stability(m: &RunMetrics) {
+    let a = &m.stability.analytic;
+    for c in &a.conditions {
+        println!(
+            "  condition {}: {:.1} {} {:.1}: {}",
+            c.name,
+            c.lhs,
+            if c.holds { ">" } else { "<=" },
+            c.rhs,
+            if c.holds { "holds" } else { "does NOT hold" }
+        );
+    }
+    let e = &m.stability.empirical;
+    println!(
+        "  coupling {}: {}; peak speed in the last 5 s {:.3} m/s{}",
+        a.law,
+        if e.stable { "stable" } else { "NOT stable" },
+        e.peak_speed_last5s_m_s,
+        if a.conditions.is_empty() {
+            " (no analytic condition: see stability.analytic.note in summary.json)"
+        } else {
+            ""
+        }
+    );
+    if let Some(p) = &m.passivity {
+        let ch = &p.channel;
+        println!(
+            "  passivity: observed energy min master {:.3} J, slave {:.3} J; channel ({}) stored min m->s {:.3} J, s->m {:.3} J{}",
+            p.master.observed_min_j,
+            p.slave.observed_min_j,
+            ch.counted,
+            ch.master_to_slave.stored_min_j,
+            ch.slave_to_master.stored_min_j,
+            if p.master.pc_active_ticks + p.slave.pc_active_ticks > 0 {
+                format!(
+                    "; passivity controller dissipated {:.3} J + {:.3} J",
+                    p.master.pc_dissipated_j, p.slave.pc_dissipated_j
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
 }

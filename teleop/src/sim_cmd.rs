@@ -83,8 +83,9 @@ pub fn run(args: SimArgs) -> Result<()> {
     let summary = simulate_to_dir(&loaded, model, &dir, args.mcap_encoding)?;
 
     println!(
-        "{} (slave gravity {}, g = {} m/s^2, {} delays): {} s in {} steps, computed in {:.1} ms",
+        "{} (coupling {}, slave gravity {}, g = {} m/s^2, {} delays): {} s in {} steps, computed in {:.1} ms",
         sc.name,
+        sc.coupling.name(),
         sc.slave.gravity_mode.name(),
         sc.slave.arm.g_m_s2,
         model.name(),

@@ -10,8 +10,10 @@
 //!
 //! Channel, per direction: for `wave`, the energy of the waves the sender put in against the
 //! energy the receiver let out (what the channel stores, never negative); for the other laws,
-//! the sender's input energy against the receiver's output energy (the flow the observers
-//! compare). `stored_min_j` is the smallest of their difference over the logged rows.
+//! the sender's input energy against the receiver's output energy net of what its passivity
+//! controller dissipated (`tdpa`; the flow the observers compare). `stored_min_j` is the
+//! smallest of their difference over the logged rows: never below the receiving port's
+//! observed energy, so never negative under `tdpa`.
 
 use crate::coupling::CouplingLaw;
 use crate::tick::PortEnergy;

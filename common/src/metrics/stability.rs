@@ -163,7 +163,7 @@ pub fn analytic(sc: &Scenario) -> Analytic {
         } => nuno(sc, &c, d),
         CouplingLaw::Wave { .. } => (
             Vec::new(),
-            Some("the wave channel is passive for any delay, loss or jitter (each receiver lets out no more wave energy than it received: the discrete form of Lozano, Chopra and Spong's sqrt(1 - dT/dt)), and the wave transform keeps each port lossless, so the channel needs no condition; the drift-correcting position term -k e is a spring through the delay like the paper's, covered by no condition here: judged empirically".into()),
+            Some("the wave channel is passive for any delay, loss or jitter (each receiver lets out no more wave energy than it received: the discrete form of Lozano, Chopra and Spong's sqrt(1 - dT/dt)), and the wave transform keeps each port lossless, so the channel needs no condition; the drift correction rides in the waves as the slave's port flow r = x_s' + lambda e, so the slave's mechanical power F . x_s' differs from the wave port's F . r by lambda F . e, which no condition here covers: judged empirically (and the port observers, which count F . x', may go negative)".into()),
         ),
         CouplingLaw::Tdpa { .. } => (
             Vec::new(),

@@ -1,6 +1,8 @@
 //! `teleop bench`: the benchmarks with stated goals, one file each, and `BENCHMARKS.md`.
 //!
-//! - `sim`: offline paper runs in process (goal: a 20 s run in under 5 ms), and a 10 x 10
+//! - `sim`: offline paper runs in process, each delay model and coupling law (goal: a 20 s
+//!   run in under 5 ms), with `run.mcap` in each encoding, the whole `teleop sim` (goal: 12 ms
+//!   with its default outputs; `--baseline BIN` times another build beside it), and a 10 x 10
 //!   `(Km, Bm)` sweep against 100 invocations of `teleop sim` (goal: at least 50 times faster).
 //! - `loop`: the arms' tick lateness at 1 kHz and 4 kHz, with the other two programs running,
 //!   for each sleep strategy (goal: p99 <= 1 ms at 1 kHz).
@@ -71,6 +73,10 @@ pub enum Which {
         /// Repetitions of the paper run per delay model.
         #[arg(long, default_value_t = 50)]
         runs: usize,
+        /// Another `teleop` program (say, one built from an older commit) whose whole
+        /// `teleop sim` is timed side by side with this one's.
+        #[arg(long, value_name = "BIN")]
+        baseline: Option<PathBuf>,
     },
     /// Real-time arm loops (each case is a `teleop run`).
     Loop {
@@ -179,7 +185,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
         }
     };
     Ok(match which {
-        Which::Sim { runs } => vec![("sim", bench_sim(runs)?)],
+        Which::Sim { runs, baseline } => vec![("sim", bench_sim(runs, baseline.as_deref())?)],
         Which::Loop { seconds } => {
             check_seconds(seconds)?;
             vec![("loop", bench_loop(seconds)?)]
@@ -227,7 +233,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
         }
         Which::All => vec![
             ("machine", format!("Machine: {}\n", machine())),
-            ("sim", bench_sim(50)?),
+            ("sim", bench_sim(50, None)?),
             ("loop", bench_loop(10.0)?),
             ("lockstep", bench_lockstep(5)?),
             ("channel", bench_channel(&[2, 10, 50, 100, 200], 5.0)?.0),

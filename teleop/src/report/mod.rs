@@ -37,9 +37,36 @@ pub fn render(dir: &Path) -> Result<Vec<PathBuf>> {
     let figs = figures::figures(&d)?;
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
+    // Each figure is drawn and encoded on its own (PNG encoding is most of a figure's time),
+    // so the cores take figures off one list until it is empty; the result keeps the
+    // catalogue's order.
+    let workers = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(figs.len());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut drawn: Vec<(usize, Result<[PathBuf; 2]>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(f) = figs.get(i) else { break done };
+                        done.push((i, write_figure(&plots, f)));
+                    }
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
+    });
+    drawn.sort_by_key(|(i, _)| *i);
     let mut out = Vec::new();
-    for f in &figs {
-        out.extend(write_figure(&plots, f)?);
+    for (_, d) in drawn {
+        out.extend(d?);
     }
     Ok(out)
 }
