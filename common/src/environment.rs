@@ -88,10 +88,40 @@ impl Wall {
     }
 }
 
-/// The walls around one arm (none: free space). Cheap to clone.
+/// A force on the end effector over a window of time, whatever the arm's state (a tool that
+/// snags, a tether, a crew member's hand): `F_d(t) = force_n w(t - start_s)`, with the
+/// operator's raised-cosine window `w` of length `duration_s` and ramps of `ramp_s`
+/// ([`crate::operator::envelope`]). `[[environment.push]]`; the `hold` task of `teleop compare`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Push {
+    /// The force at full strength, N.
+    pub force_n: Vec2,
+    /// When it starts, s.
+    pub start_s: f64,
+    /// How long it lasts, ramps included, s.
+    pub duration_s: f64,
+    /// Each raised-cosine ramp, s.
+    pub ramp_s: f64,
+}
+
+impl Push {
+    /// `F_d(t)`, N.
+    #[inline]
+    pub fn force_at(&self, t_s: f64) -> Vec2 {
+        self.force_n * crate::operator::envelope(t_s - self.start_s, self.duration_s, self.ramp_s)
+    }
+
+    /// When it is over, s.
+    pub fn end_s(&self) -> f64 {
+        self.start_s + self.duration_s
+    }
+}
+
+/// The walls around one arm (none: free space) and the pushes on it. Cheap to clone.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Environment {
     walls: Arc<[Wall]>,
+    pushes: Arc<[Push]>,
 }
 
 impl Environment {
@@ -104,7 +134,37 @@ impl Environment {
     pub fn new(walls: Vec<Wall>) -> Environment {
         Environment {
             walls: walls.into(),
+            pushes: Arc::from([]),
         }
+    }
+
+    /// These walls and these pushes.
+    pub fn with_pushes(walls: Vec<Wall>, pushes: Vec<Push>) -> Environment {
+        Environment {
+            walls: walls.into(),
+            pushes: pushes.into(),
+        }
+    }
+
+    /// The pushes.
+    pub fn pushes(&self) -> &[Push] {
+        &self.pushes
+    }
+
+    /// Some push acts at some time.
+    #[inline]
+    pub fn has_pushes(&self) -> bool {
+        !self.pushes.is_empty()
+    }
+
+    /// `F_d(t)`, the pushes' total force at `t_s`, N: a function of time only.
+    #[inline]
+    pub fn push_n(&self, t_s: f64) -> Vec2 {
+        let mut f = Vec2::zeros();
+        for p in self.pushes.iter() {
+            f += p.force_at(t_s);
+        }
+        f
     }
 
     /// The walls.
@@ -112,7 +172,7 @@ impl Environment {
         &self.walls
     }
 
-    /// No walls at all.
+    /// No walls at all (pushes aside: they are a function of time, see [`Environment::push_n`]).
     #[inline]
     pub fn is_empty(&self) -> bool {
         self.walls.is_empty()

@@ -11,6 +11,7 @@
 
 pub mod arm;
 pub mod channel;
+pub mod compare;
 pub mod controller;
 pub mod coupling;
 pub mod delay;

@@ -87,10 +87,23 @@ impl ArmSide {
     /// `d/dt [q, q', a_hat]` at time `t_s` with the remote's sample and the law's inputs.
     #[inline]
     pub fn derivative(&self, t_s: f64, y: &StateVector, input: &StepInput) -> StateVector {
-        self.derivative_with(y, input, self.operator.feedforward_n(t_s))
+        self.derivative_with(y, input, self.time_force_n(t_s))
     }
 
-    /// [`ArmSide::derivative`] with the operator's time-only force `f0(t)` precomputed.
+    /// The part of the external force that depends on time only, in the sign of `F_h`: the
+    /// operator's `f0(t)` ([`Operator::feedforward_n`]) less the environment's pushes `F_d(t)`
+    /// (the arm feels `-F_h + F_e + F_d`). Evaluated once per RK4 stage time.
+    #[inline]
+    pub fn time_force_n(&self, t_s: f64) -> Vec2 {
+        let f0 = self.operator.feedforward_n(t_s);
+        if self.environment.has_pushes() {
+            f0 - self.environment.push_n(t_s)
+        } else {
+            f0
+        }
+    }
+
+    /// [`ArmSide::derivative`] with the time-only force ([`ArmSide::time_force_n`]) precomputed.
     #[inline]
     pub fn derivative_with(&self, y: &StateVector, input: &StepInput, f_h0_n: Vec2) -> StateVector {
         let s = SideState(*y);
@@ -150,7 +163,7 @@ impl ArmSide {
         dt_s: f64,
         mut remote: impl FnMut(f64) -> StepInput,
     ) -> SideState {
-        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.operator.feedforward_n(t));
+        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.time_force_n(t));
         let y = rk4::step_indexed(
             |k, t, y| {
                 if k == 0 {
@@ -171,7 +184,7 @@ impl ArmSide {
     /// damping and gravity compensation act (the `damp` hold during an outage).
     #[inline]
     pub fn step_decoupled(&self, t_s: f64, state: &SideState, dt_s: f64) -> SideState {
-        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.operator.feedforward_n(t));
+        let ff = rk4::stage_times(t_s, dt_s).map(|t| self.time_force_n(t));
         let k = self.controller.kinematics;
         let y = rk4::step_indexed(
             |i, _, y| {

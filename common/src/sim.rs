@@ -388,8 +388,8 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<SimEnd, NonFinit
         let mut y = SVector::<f64, 12>::zeros();
         y.fixed_rows_mut::<6>(0).copy_from(&sm.0);
         y.fixed_rows_mut::<6>(6).copy_from(&ss.0);
-        let ff_m = times.map(|t| master.operator.feedforward_n(t));
-        let ff_s = times.map(|t| slave.operator.feedforward_n(t));
+        let ff_m = times.map(|t| master.time_force_n(t));
+        let ff_s = times.map(|t| slave.time_force_n(t));
         let y = rk4::step_indexed(
             |k, t_stage, y: &SVector<f64, 12>| {
                 let v = |i: usize| Vec2::new(y[i], y[i + 1]);

@@ -5,6 +5,7 @@
 mod bench;
 mod certs;
 mod channel_cmd;
+mod compare;
 mod contact;
 mod output;
 mod paper;
@@ -35,6 +36,9 @@ enum Command {
     /// Run a grid of master gains (Km, Bm) offline on all cores and map the empirical
     /// stability region against condition (11).
     Sweep(sweep::SweepArgs),
+    /// Compare coupling laws on links and tasks: a matrix of offline runs on all cores,
+    /// compare.csv and REPORT.md with its tables and heat maps.
+    Compare(compare::CompareArgs),
     /// Benchmarks: the offline simulator, the real-time loops, the channel emulator.
     Bench(bench::BenchArgs),
     /// Merge the logs of a distributed run started by hand (three terminals, compose) into
@@ -79,6 +83,7 @@ fn main() -> ExitCode {
         Command::Paper(args) => paper::run(args),
         Command::Contact(args) => contact::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Compare(args) => compare::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Master(args) => {
             net::node::init_logging();

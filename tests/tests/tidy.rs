@@ -230,10 +230,9 @@ fn the_offline_commands_need_nothing_from_net() {
     );
 }
 
-/// The link presets built into the programs are the files of `scenarios/links/`, all of them.
-#[test]
-fn the_built_in_presets_are_the_folder() {
-    let dir = workspace().join("scenarios").join("links");
+/// `(file stem, text)` of every `*.toml` in `scenarios/<folder>/`, by name.
+fn folder_files(folder: &str) -> Vec<(String, String)> {
+    let dir = workspace().join("scenarios").join(folder);
     let mut files: Vec<(String, String)> = std::fs::read_dir(&dir)
         .unwrap()
         .flatten()
@@ -247,16 +246,33 @@ fn the_built_in_presets_are_the_folder() {
         })
         .collect();
     files.sort();
-    let built_in: Vec<(String, String)> = common::scenario::LINK_PRESETS
-        .iter()
-        .map(|(n, t)| (n.to_string(), t.to_string()))
-        .collect();
-    assert_eq!(
-        built_in.iter().map(|(n, _)| n).collect::<Vec<_>>(),
-        files.iter().map(|(n, _)| n).collect::<Vec<_>>(),
-        "common::scenario::LINK_PRESETS and scenarios/links/ name different presets"
-    );
-    assert!(built_in == files, "a built-in preset differs from its file");
+    files
+}
+
+/// The link presets and `teleop compare`'s tasks built into the programs are the files of
+/// `scenarios/links/` and `scenarios/tasks/`, all of them.
+#[test]
+fn the_built_in_presets_and_tasks_are_the_folders() {
+    for (folder, built) in [
+        ("links", common::scenario::LINK_PRESETS),
+        ("tasks", common::compare::TASKS),
+    ] {
+        let files = folder_files(folder);
+        let mut built_in: Vec<(String, String)> = built
+            .iter()
+            .map(|(n, t)| (n.to_string(), t.to_string()))
+            .collect();
+        built_in.sort();
+        assert_eq!(
+            built_in.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+            files.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+            "the built-in list and scenarios/{folder}/ name different files"
+        );
+        assert!(
+            built_in == files,
+            "a built-in file of scenarios/{folder}/ differs from its file"
+        );
+    }
 }
 
 /// Largest Rust file, tests included, and largest function of a crate's `src/`, in lines: a

@@ -10,9 +10,11 @@ use serde::{Deserialize, Serialize};
 
 pub mod passivity;
 pub mod stability;
+pub mod task;
 mod twin;
 pub use passivity::Passivity;
 pub use stability::Stability;
+pub use task::TaskFigures;
 pub use twin::{judge_twin, TwinFigures, TwinVerdict, REAL_TIME_TOLERANCE_M};
 
 /// Length of the closing window over which steady-state figures are taken, s.
@@ -197,6 +199,9 @@ pub struct RunMetrics {
     /// Energy through each port and the channel (the sampled model and distributed runs;
     /// null for the continuous model, which has no samples).
     pub passivity: Option<Passivity>,
+    /// Drift, displayed stiffness and time to rest (`teleop compare`'s figures).
+    #[serde(default)]
+    pub task: TaskFigures,
 }
 
 /// `coupling` of `summary.json`: the law and its own parameters (the per-side gains are in
@@ -338,6 +343,7 @@ pub struct MetricsStream {
     channel: passivity::ChannelStream,
     analytic: stability::Analytic,
     coupling: CouplingFigures,
+    task: task::TaskStream,
 }
 
 impl MetricsStream {
@@ -366,6 +372,7 @@ impl MetricsStream {
             channel: passivity::ChannelStream::new(scenario.coupling),
             analytic: stability::analytic(scenario),
             coupling: CouplingFigures::of(scenario.coupling),
+            task: task::TaskStream::new(scenario),
         }
     }
 
@@ -385,6 +392,7 @@ impl MetricsStream {
         self.force_sum += (r.f_m - fe).norm_squared();
         self.envelope.push(r);
         self.channel.push(r);
+        self.task.push(r);
         self.rows += 1;
         self.last = Some(*r);
     }
@@ -417,6 +425,7 @@ impl MetricsStream {
         let last = self.last.as_ref();
         RunMetrics {
             coupling: self.coupling,
+            task: self.task.finish(),
             stability: Stability {
                 empirical: self.envelope.verdict(),
                 analytic: self.analytic,

@@ -124,6 +124,18 @@ pub struct LinkConfig {
 
 pub use crate::channel::{ChannelConfig, DirectionConfig, Outage};
 
+/// The bound of a round trip through `channel` with delays `tm` and `ts`, s: the delays'
+/// upper bounds and the jitter's.
+pub fn round_trip_bound_s(tm: &DelayProfile, ts: &DelayProfile, channel: &ChannelConfig) -> f64 {
+    [
+        (tm, &channel.master_to_slave),
+        (ts, &channel.slave_to_master),
+    ]
+    .iter()
+    .map(|(d, c)| d.upper_bound_s() + c.jitter_range_s().1.max(0.0))
+    .sum::<f64>()
+}
+
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -223,6 +235,12 @@ impl Scenario {
                 .slave
                 .arm_side(Operator::None, self.environment.clone()),
         }
+    }
+
+    /// The bound of the channel's round trip, s: both delays' upper bounds and their jitter
+    /// (what (11) and `wave`'s default drift gain use).
+    pub fn round_trip_bound_s(&self) -> f64 {
+        round_trip_bound_s(&self.tm, &self.ts, &self.channel)
     }
 
     /// The delay a sample sent by `from` suffers: `Tm` from the master, `Ts` from the slave.

@@ -43,13 +43,31 @@ pub struct RawEnvironment {
     /// `[[environment.wall]]`: walls the slave's end effector can press into.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub wall: Vec<RawWall>,
+    /// `[[environment.push]]`: forces on the slave's end effector over windows of time.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub push: Vec<RawPush>,
 }
 
 impl RawEnvironment {
-    /// Free space.
+    /// Free space, nothing pushing.
     pub fn is_empty(&self) -> bool {
-        self.wall.is_empty()
+        self.wall.is_empty() && self.push.is_empty()
     }
+}
+
+/// `[[environment.push]]`: `F_d(t) = force_n w(t - start_s)` on the slave's end effector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPush {
+    /// The force at full strength, N.
+    pub force_n: [f64; 2],
+    /// When it starts, s, >= 0.
+    pub start_s: f64,
+    /// How long it lasts, ramps included, s, > 0.
+    pub duration_s: f64,
+    /// Each raised-cosine ramp, s (default 0: a step); two must fit in `duration_s`.
+    #[serde(default)]
+    pub ramp_s: f64,
 }
 
 /// The contact laws of the scenario file.

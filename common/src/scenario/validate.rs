@@ -57,13 +57,7 @@ impl Scenario {
         let mut slave = side_config(Side::Slave, &raw.slave)?;
         let (channel, tm, ts) = channel_and_delays(&raw, dt_s)?;
         // The channel's round trip, jitter included (the bounds (11) uses).
-        let round_trip_s = [
-            (&tm, &channel.master_to_slave),
-            (&ts, &channel.slave_to_master),
-        ]
-        .iter()
-        .map(|(d, c)| d.upper_bound_s() + c.jitter_range_s().1.max(0.0))
-        .sum::<f64>();
+        let round_trip_s = super::round_trip_bound_s(&tm, &ts, &channel);
         let coupling = raw.coupling.validate(round_trip_s)?;
         master.controller.law = coupling;
         slave.controller.law = coupling;
@@ -527,5 +521,23 @@ fn environment(raw: &RawEnvironment, slave: &SideConfig) -> Result<Environment, 
         }
         walls.push(wall);
     }
-    Ok(Environment::new(walls))
+    let mut pushes = Vec::with_capacity(raw.push.len());
+    for (i, p) in raw.push.iter().enumerate() {
+        let key = |k: &str| format!("environment.push[{i}].{k}");
+        let duration_s = positive(&key("duration_s"), p.duration_s)?;
+        let ramp_s = non_negative(&key("ramp_s"), p.ramp_s)?;
+        if 2.0 * ramp_s > duration_s {
+            return Err(invalid(
+                key("ramp_s"),
+                format!("two ramps must fit in duration_s = {duration_s}, got {ramp_s}"),
+            ));
+        }
+        pushes.push(crate::environment::Push {
+            force_n: vec2(&key("force_n"), p.force_n)?,
+            start_s: non_negative(&key("start_s"), p.start_s)?,
+            duration_s,
+            ramp_s,
+        });
+    }
+    Ok(Environment::with_pushes(walls, pushes))
 }

@@ -20,6 +20,7 @@
 //! them is the file's own.
 
 mod channel;
+mod compare;
 mod live;
 mod lockstep;
 mod memory;
@@ -29,6 +30,7 @@ mod sim;
 mod tick_loop;
 
 use channel::{bench_channel, ChannelBenchJson};
+use compare::bench_compare;
 use live::bench_live;
 use lockstep::bench_lockstep;
 use memory::bench_memory;
@@ -122,6 +124,12 @@ pub enum Which {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// The default `teleop compare` matrix as a whole process, without and with `--tune`.
+    Compare {
+        /// Repetitions of each case.
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
     /// Peak memory of offline and real-time runs of growing length (it should not grow).
     Memory {
         /// Offline run lengths, s, comma-separated (`teleop sim`, continuous model).
@@ -191,6 +199,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             vec![("loop", bench_loop(seconds)?)]
         }
         Which::Lockstep { runs } => vec![("lockstep", bench_lockstep(runs)?)],
+        Which::Compare { runs } => vec![("compare", bench_compare(runs)?)],
         Which::Live { seconds, runs } => {
             check_seconds(seconds)?;
             vec![("live", bench_live(seconds, runs)?)]
@@ -240,6 +249,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             ("live", bench_live(10.0, 3)?),
             ("pairs", bench_pairs(&[1, 2, 4, 6, 8], 10.0)?),
             ("memory", bench_memory(&[3600.0, 86400.0], &[30.0, 300.0])?),
+            ("compare", bench_compare(3)?),
         ],
     })
 }

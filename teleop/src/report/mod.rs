@@ -3,11 +3,15 @@
 //!
 //! - `plot`: a small plotting engine over plotters (figures of stacked panels, series);
 //! - `load`: reading a run folder, every file checked at the edge;
-//! - `figures`: the catalogue, which figures a run folder gets.
+//! - `figures`: the catalogue, which figures a run folder gets;
+//! - `heatmap`: a table of numbers as coloured cells (`teleop compare`).
 
 mod figures;
+mod heatmap;
 mod load;
 mod plot;
+
+pub use heatmap::{write_heatmap, HeatMap};
 
 pub use plot::{write_figure, Figure, Kind, Panel, Series, BLUE, GREEN, GREY, ORANGE, RED};
 

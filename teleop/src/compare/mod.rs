@@ -1,0 +1,383 @@
+//! `teleop compare`: which coupling law on which link. A matrix of laws x links x tasks x
+//! seeds run offline on all cores (each cell an offline sampled run, the model a distributed
+//! run equals bit for bit), `compare.csv` (one row per cell), `REPORT.md` with its tables and
+//! heat maps; `--verify K` reruns K cells as three processes in lockstep; `--cell` writes one
+//! cell's full run folder. The matrix itself (tasks, links, gains) is `common::compare`.
+
+mod cells;
+mod pool;
+mod report;
+mod tune;
+mod verify;
+
+use anyhow::{Context, Result};
+use cells::{Cell, Row};
+use common::compare::{self as matrix, law_name, parse_law, Link, DEFAULT_LAWS, TASKS};
+use common::scenario::{resolve_files, LawName, LINK_PRESETS};
+use runfolder::exit::BadInput;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `teleop compare`.
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// Coupling laws, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "paper,nuno-pd,wave,tdpa")]
+    pub laws: Vec<String>,
+    /// Links: folders (every `*.toml` in them), link files, `lab` (the 5 ms lab link) or the
+    /// name of a built-in preset. Default: `lab` and every built-in preset
+    /// (`scenarios/links/`).
+    #[arg(long, num_args = 1.., value_name = "DIR|FILE|NAME")]
+    pub links: Vec<String>,
+    /// Tasks, comma-separated: `free`, `contact`, `hold` (`scenarios/tasks/`).
+    #[arg(long, value_delimiter = ',', default_value = "free,contact,hold")]
+    pub tasks: Vec<String>,
+    /// Seeds of the channel per cell: 1..=N.
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Override one key in every cell (after the cell's own edits), e.g.
+    /// `--set slave.arm.g_m_s2=1.62`. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "runs/compare")]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Pick each law's gains per link from a 3 x 3 grid around its defaults (the stable
+    /// candidate of least free-motion tracking error; see `common::compare::TUNE_SCALES`).
+    #[arg(long)]
+    pub tune: bool,
+    /// Rerun K cells, chosen by `--verify-seed`, as three processes in lockstep and check
+    /// they equal their offline runs byte for byte.
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub verify: usize,
+    /// The seed that chooses the cells `--verify` reruns.
+    #[arg(long, default_value_t = 1)]
+    pub verify_seed: u64,
+    /// Write one cell's full run folder (`LAW/LINK/TASK/SEED`) to `--out` instead of running
+    /// the matrix.
+    #[arg(long, value_name = "LAW/LINK/TASK/SEED")]
+    pub cell: Option<String>,
+    /// Do not render the figures.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// The matrix's axes, validated.
+pub struct Axes {
+    laws: Vec<LawName>,
+    links: Vec<Link>,
+    tasks: Vec<(&'static str, &'static str)>,
+    seeds: Vec<u64>,
+    sets: Vec<String>,
+}
+
+pub fn run(args: CompareArgs) -> Result<()> {
+    let axes = axes(&args)?;
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if jobs == 0 {
+        return Err(BadInput("--jobs: must be >= 1".into()).into());
+    }
+    if let Some(id) = &args.cell {
+        return write_cell(&axes, id, args.tune, jobs, &args.out, args.no_plots);
+    }
+    let started = std::time::Instant::now();
+    let gains = tune::gains(&axes, args.tune, jobs)?;
+    let tune_s = started.elapsed().as_secs_f64();
+    let cells = build_cells(&axes, &gains)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let csv = args.out.join("compare.csv");
+    let outcome = pool::run(&cells, jobs, &csv)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let unstable = outcome.rows.iter().filter(|r| !r.stable).count();
+    println!(
+        "{} of {} cells in {:.2} s on {jobs} threads ({:.1} cells/s), {unstable} unstable{}",
+        outcome.rows.len(),
+        cells.len(),
+        wall_s,
+        outcome.rows.len() as f64 / wall_s,
+        if args.tune {
+            format!(" (of which tuning {tune_s:.2} s)")
+        } else {
+            String::new()
+        }
+    );
+    if outcome.interrupted {
+        println!(
+            "  interrupted: {} holds the {} cells that finished, in matrix order (a valid partial table); no REPORT.md",
+            csv.display(),
+            outcome.rows.len()
+        );
+        return Err(runfolder::exit::Interrupted.into());
+    }
+    let command = command_line();
+    report::write(
+        &args.out,
+        &axes,
+        &gains,
+        &outcome.rows,
+        &command,
+        args.no_plots,
+        wall_s,
+    )?;
+    println!("  wrote {} and REPORT.md", csv.display());
+    if args.verify > 0 {
+        verify::run(
+            &cells,
+            &outcome.rows,
+            args.verify,
+            args.verify_seed,
+            &args.out,
+        )?;
+    }
+    Ok(())
+}
+
+/// Validate every axis before anything is written.
+fn axes(args: &CompareArgs) -> Result<Axes> {
+    let mut laws = Vec::new();
+    for name in &args.laws {
+        let law = parse_law(name.trim()).ok_or_else(|| {
+            BadInput(format!(
+                "--laws: unknown law {name:?} (expected {})",
+                DEFAULT_LAWS
+                    .iter()
+                    .map(|l| law_name(*l))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+        if !laws.contains(&law) {
+            laws.push(law);
+        }
+    }
+    let mut tasks = Vec::new();
+    for name in &args.tasks {
+        let t = TASKS
+            .iter()
+            .find(|(n, _)| *n == name.trim())
+            .ok_or_else(|| {
+                BadInput(format!(
+                    "--tasks: unknown task {name:?} (expected free, contact, hold)"
+                ))
+            })?;
+        if !tasks.contains(t) {
+            tasks.push(*t);
+        }
+    }
+    if laws.is_empty() || tasks.is_empty() {
+        return Err(BadInput("--laws and --tasks need at least one name each".into()).into());
+    }
+    if args.seeds == 0 || args.seeds > 1000 {
+        return Err(BadInput(format!("--seeds: must be 1..=1000, got {}", args.seeds)).into());
+    }
+    let links = links(&args.links)?;
+    let axes = Axes {
+        laws,
+        links,
+        tasks,
+        seeds: (1..=args.seeds).collect(),
+        sets: args.set.clone(),
+    };
+    // The user's --set on every task and link, checked once per pair (the seed and the law
+    // change nothing a --set could break but the law's own keys, checked per law).
+    for link in &axes.links {
+        for (task, text) in &axes.tasks {
+            for &law in &axes.laws {
+                link.scenario(text, law, 1, matrix::Gains::PAPER, &axes.sets)
+                    .map_err(|e| BadInput(format!("task {task} on link {}: {e}", link.name)))?;
+            }
+        }
+    }
+    Ok(axes)
+}
+
+/// The links `--links` names, in order; the default set without it.
+fn links(given: &[String]) -> Result<Vec<Link>> {
+    if given.is_empty() {
+        let mut links = vec![Link::lab()];
+        for (name, text) in LINK_PRESETS {
+            links.push(Link::from_toml(name, text).expect("the built-in presets are valid"));
+        }
+        return Ok(links);
+    }
+    let mut links: Vec<Link> = Vec::new();
+    for spec in given {
+        let path = Path::new(spec);
+        let found: Vec<Link> = if path.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+                .with_context(|| format!("reading {}", path.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(BadInput(format!(
+                    "--links {}: the folder holds no link files (*.toml)",
+                    path.display()
+                ))
+                .into());
+            }
+            files.iter().map(|f| link_file(f)).collect::<Result<_>>()?
+        } else if path.is_file() {
+            vec![link_file(path)?]
+        } else if spec == matrix::LAB_LINK {
+            vec![Link::lab()]
+        } else if let Some(text) = common::scenario::link_preset(spec) {
+            vec![Link::from_toml(spec, text).expect("the built-in presets are valid")]
+        } else {
+            return Err(BadInput(format!(
+                "--links {spec:?}: no such folder, file or built-in link (lab, {})",
+                LINK_PRESETS
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+            .into());
+        };
+        for l in found {
+            if links.iter().any(|k| k.name == l.name) {
+                return Err(BadInput(format!("--links: two links are called {:?}", l.name)).into());
+            }
+            links.push(l);
+        }
+    }
+    Ok(links)
+}
+
+/// A link file, its trace files read relative to it.
+fn link_file(path: &Path) -> Result<Link> {
+    let bad = |why: String| BadInput(format!("link {}: {why}", path.display()));
+    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| bad(format!("not valid TOML: {e}")))?;
+    resolve_files(&mut table, &mut |f: &str| {
+        std::fs::read_to_string(base.join(f))
+            .map_err(|e| format!("{}: {e}", base.join(f).display()))
+    })
+    .map_err(|e| bad(e.to_string()))?;
+    let resolved = toml::to_string(&table).map_err(|e| bad(e.to_string()))?;
+    Link::from_toml(&name, &resolved).map_err(|e| bad(e.to_string()).into())
+}
+
+/// Gains per `(law, link)`, with whether `--tune` chose them.
+pub type GainTable = BTreeMap<(String, String), (matrix::Gains, bool)>;
+
+/// Every cell, in matrix order: task, link, law, seed.
+fn build_cells(axes: &Axes, gains: &GainTable) -> Result<Vec<Cell>> {
+    let mut cells = Vec::new();
+    for task in &axes.tasks {
+        for link in &axes.links {
+            for &law in &axes.laws {
+                let (g, _) = gains[&(law_name(law).to_string(), link.name.clone())];
+                for &seed in &axes.seeds {
+                    cells.push(
+                        Cell::new(law, link, *task, seed, g, &axes.sets).map_err(|e| {
+                            BadInput(format!("{}/{}/{}: {e}", law_name(law), link.name, task.0))
+                        })?,
+                    );
+                }
+            }
+        }
+    }
+    Ok(cells)
+}
+
+/// `--cell LAW/LINK/TASK/SEED`: that cell's full run folder, as `teleop sim --delay-model
+/// sampled` writes it, and its `compare.csv` row.
+fn write_cell(
+    axes: &Axes,
+    id: &str,
+    tune: bool,
+    jobs: usize,
+    out: &Path,
+    no_plots: bool,
+) -> Result<()> {
+    let bad = |why: &str| {
+        BadInput(format!(
+            "--cell {id:?}: {why} (expected LAW/LINK/TASK/SEED)"
+        ))
+    };
+    let parts: Vec<&str> = id.split('/').collect();
+    let [law, link, task, seed] = parts[..] else {
+        return Err(bad("four fields").into());
+    };
+    let law = parse_law(law).ok_or_else(|| bad("unknown law"))?;
+    let link = axes
+        .links
+        .iter()
+        .find(|l| l.name == link)
+        .ok_or_else(|| bad("no such link among --links"))?;
+    let task = *TASKS
+        .iter()
+        .find(|(n, _)| *n == task)
+        .ok_or_else(|| bad("unknown task"))?;
+    let seed: u64 = seed
+        .parse()
+        .map_err(|_| bad("SEED is not a whole number"))?;
+    let one = Axes {
+        laws: vec![law],
+        links: vec![link.clone()],
+        tasks: vec![task],
+        seeds: vec![seed],
+        sets: axes.sets.clone(),
+    };
+    let gains = tune::gains(&one, tune, jobs)?;
+    let cell = build_cells(&one, &gains)?.remove(0);
+    let loaded = runfolder::scenario::LoadedScenario::new(
+        cell.scenario.clone(),
+        format!("teleop compare --cell {id}"),
+    );
+    let summary = crate::sim_cmd::simulate_to_dir(
+        &loaded,
+        common::sim::DelayModel::Sampled,
+        out,
+        runfolder::McapEncoding::Protobuf,
+    )?;
+    let row = Row::new(&cell, Some(&summary.metrics), summary.wall_time_s * 1e3);
+    runfolder::files::write_csv(&out.join("compare.csv"), &[row])?;
+    println!(
+        "{id}: gains Km {} Bm {} Ks {} Bs {}",
+        cell.scenario.master.controller.k,
+        cell.scenario.master.controller.b,
+        cell.scenario.slave.controller.k,
+        cell.scenario.slave.controller.b
+    );
+    crate::output::print_metrics(&summary.metrics);
+    if !no_plots {
+        crate::report::render(out)?;
+    }
+    println!("  wrote {}", out.display());
+    Ok(())
+}
+
+/// The command that reproduces this run, for REPORT.md.
+fn command_line() -> String {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    args.insert(0, "teleop".into());
+    args.iter()
+        .map(|a| {
+            if a.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./=,:".contains(c))
+            {
+                a.clone()
+            } else {
+                format!("'{a}'")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}

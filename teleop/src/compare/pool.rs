@@ -1,0 +1,125 @@
+//! The cells on `jobs` threads: each row to `compare.csv` as soon as its cell finishes
+//! (flushed, so the file is a valid table at every moment), a progress bar with the cells
+//! done, their rate and the running count of unstable cells, and Ctrl-C: the workers stop
+//! taking cells, the file is rewritten in matrix order with what finished.
+
+use super::cells::{Cell, Row};
+use anyhow::Result;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc};
+
+/// What the pool did.
+pub struct Outcome {
+    /// The rows that finished, in matrix order.
+    pub rows: Vec<Row>,
+    /// Ctrl-C stopped it.
+    pub interrupted: bool,
+}
+
+/// Run `cells` on `jobs` threads, writing `csv` as they finish.
+pub fn run(cells: &[Cell], jobs: usize, csv: &Path) -> Result<Outcome> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut hooks = Vec::new();
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        hooks.push(signal_hook::flag::register(sig, stop.clone())?);
+    }
+    let bar = progress(cells.len());
+    let mut writer = runfolder::files::CsvWriter::<Row>::create(csv)?;
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = mpsc::channel::<(usize, Row)>();
+    let mut done: Vec<Option<Row>> = vec![None; cells.len()];
+    let started = std::time::Instant::now();
+    let written: Result<()> = std::thread::scope(|s| {
+        for _ in 0..jobs.min(cells.len()).max(1) {
+            let tx = tx.clone();
+            let (next, stop) = (&next, &stop);
+            s.spawn(move || loop {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(cell) = cells.get(i) else { break };
+                if tx.send((i, cell.run())).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        let mut unstable = 0;
+        let mut n = 0;
+        for (i, row) in rx {
+            unstable += usize::from(!row.stable);
+            n += 1;
+            writer.write(&row)?;
+            writer.flush()?;
+            done[i] = Some(row);
+            bar.set_position(n as u64);
+            bar.set_message(format!(
+                "{:.0} cells/s, {unstable} unstable",
+                n as f64 / started.elapsed().as_secs_f64().max(1e-9)
+            ));
+        }
+        Ok(())
+    });
+    bar.finish_and_clear();
+    for h in hooks {
+        signal_hook::low_level::unregister(h);
+    }
+    written?;
+    let rows: Vec<Row> = done.into_iter().flatten().collect();
+    // In matrix order, atomically: the table a reader opens is whole either way.
+    let mut bytes = Vec::new();
+    {
+        let mut w = csv::Writer::from_writer(&mut bytes);
+        for r in &rows {
+            w.serialize(r)?;
+        }
+        w.flush()?;
+    }
+    runfolder::files::write_atomic(csv, &bytes)?;
+    Ok(Outcome {
+        interrupted: stop.load(Ordering::Relaxed) && rows.len() < cells.len(),
+        rows,
+    })
+}
+
+fn progress(len: usize) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::hidden());
+    }
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} cells, {elapsed} {msg}")
+            .expect("a valid template"),
+    );
+    bar
+}
+
+/// `f` of every item on `jobs` threads, in the items' order.
+pub fn par_map<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let mut out: Vec<(usize, R)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..jobs.min(items.len()).max(1))
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(item) = items.get(i) else { break };
+                        mine.push((i, f(item)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a compare worker panicked"))
+            .collect()
+    });
+    out.sort_by_key(|p| p.0);
+    out.into_iter().map(|p| p.1).collect()
+}

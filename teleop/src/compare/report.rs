@@ -1,0 +1,422 @@
+//! `REPORT.md` of a comparison: per task a table of laws against links (median over seeds,
+//! the spread, unstable cells marked), the heat maps, each law's tracking error on one link,
+//! the gains each law used, the command, and a closing paragraph computed from the numbers.
+
+use super::cells::Row;
+use super::{Axes, GainTable};
+use crate::report::{self, Figure, HeatMap, Kind, Panel, Series};
+use anyhow::Result;
+use common::compare::{law_name, Link, LinkClass};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The cells of one task, law and link.
+struct Group<'a> {
+    rows: Vec<&'a Row>,
+}
+
+impl Group<'_> {
+    fn unstable(&self) -> usize {
+        self.rows.iter().filter(|r| !r.stable).count()
+    }
+    /// Median, min and max of a figure over the seeds that have it.
+    fn stats(&self, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
+        let mut v: Vec<f64> = self
+            .rows
+            .iter()
+            .filter_map(|r| f(r))
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        Some((median, v[0], v[n - 1]))
+    }
+}
+
+fn group<'a>(rows: &'a [Row], task: &str, law: &str, link: &str) -> Group<'a> {
+    Group {
+        rows: rows
+            .iter()
+            .filter(|r| r.task == task && r.law == law && r.link == link)
+            .collect(),
+    }
+}
+
+/// A figure's table: laws down, links across; `scale` converts to the unit shown.
+fn table(
+    out: &mut String,
+    axes: &Axes,
+    rows: &[Row],
+    task: &str,
+    what: &str,
+    scale: f64,
+    f: &dyn Fn(&Row) -> Option<f64>,
+) {
+    let _ = writeln!(out, "\n{what}, median over seeds [min, max]; `unstable k/n`: k of the n seeds failed the sweep's test.\n");
+    let _ = write!(out, "| law |");
+    for l in &axes.links {
+        let _ = write!(out, " {} |", l.name);
+    }
+    let _ = write!(out, "\n|---|");
+    for _ in &axes.links {
+        let _ = write!(out, "---|");
+    }
+    out.push('\n');
+    for &law in &axes.laws {
+        let _ = write!(out, "| {} |", law_name(law));
+        for l in &axes.links {
+            let g = group(rows, task, law_name(law), &l.name);
+            let cell = match g.stats(f) {
+                Some((m, lo, hi)) if g.rows.len() > 1 => format!(
+                    "{} [{}, {}]",
+                    fmt(m * scale),
+                    fmt(lo * scale),
+                    fmt(hi * scale)
+                ),
+                Some((m, _, _)) => fmt(m * scale),
+                None => "-".into(),
+            };
+            let unstable = g.unstable();
+            let mark = if unstable > 0 {
+                format!(" **unstable {unstable}/{}**", g.rows.len())
+            } else {
+                String::new()
+            };
+            let _ = write!(out, " {cell}{mark} |");
+        }
+        out.push('\n');
+    }
+}
+
+/// Three significant figures, no exponent for the usual range.
+fn fmt(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).clamp(0, 6) as usize;
+    format!("{v:.digits$}")
+}
+
+fn heatmap(
+    axes: &Axes,
+    rows: &[Row],
+    task: &str,
+    name: &str,
+    title: &str,
+    legend: &str,
+    scale: f64,
+    f: &dyn Fn(&Row) -> Option<f64>,
+) -> HeatMap {
+    let mut values = Vec::new();
+    let mut marked = Vec::new();
+    for &law in &axes.laws {
+        let gs: Vec<Group> = axes
+            .links
+            .iter()
+            .map(|l| group(rows, task, law_name(law), &l.name))
+            .collect();
+        values.push(gs.iter().map(|g| g.stats(f).map(|s| s.0 * scale)).collect());
+        marked.push(gs.iter().map(|g| g.unstable() > 0).collect());
+    }
+    HeatMap {
+        name: name.into(),
+        title: title.into(),
+        legend: legend.into(),
+        rows: axes.laws.iter().map(|l| law_name(*l).to_string()).collect(),
+        cols: axes.links.iter().map(|l| l.name.clone()).collect(),
+        values,
+        marked,
+        log: true,
+        decimals: 1,
+    }
+}
+
+/// The link the curves are drawn on: the first long link, else the last.
+fn curve_link(links: &[Link]) -> &Link {
+    links
+        .iter()
+        .find(|l| l.class() == LinkClass::Long)
+        .unwrap_or(&links[links.len() - 1])
+}
+
+/// `|x_m - x_s|` against time for each law on `link` (the `free` task, the first seed).
+fn curves(axes: &Axes, gains: &GainTable, link: &Link) -> Result<Figure> {
+    let free = ("free", common::compare::task("free").expect("built in"));
+    let colors = [
+        report::BLUE,
+        report::ORANGE,
+        report::GREEN,
+        report::RED,
+        report::GREY,
+    ];
+    let mut series = Vec::new();
+    for (i, &law) in axes.laws.iter().enumerate() {
+        let (g, _) = gains[&(law_name(law).to_string(), link.name.clone())];
+        let cell = super::cells::Cell::new(law, link, free, axes.seeds[0], g, &axes.sets)?;
+        let pts = match common::sim::simulate(&cell.scenario, common::sim::DelayModel::Sampled) {
+            Ok(out) => out
+                .rows
+                .iter()
+                .map(|r| (r.t_s, (r.x_m - r.x_s).norm()))
+                .collect(),
+            Err(_) => Vec::new(),
+        };
+        series.push(Series::new(
+            law_name(law),
+            colors[i % colors.len()],
+            Kind::Line,
+            pts,
+        ));
+    }
+    Ok(Figure::new(
+        "tracking-curves",
+        format!(
+            "free motion on {} (round trip up to {:.2} s): tracking error of each law, seed {}",
+            link.name, link.round_trip_s, axes.seeds[0]
+        ),
+        vec![Panel::new("|x_m - x_s|", "t (s)", "m", series)],
+    ))
+}
+
+/// Which law wins where, and where each one breaks: computed from the table.
+fn findings(out: &mut String, axes: &Axes, rows: &[Row]) {
+    out.push_str("\n## What the numbers say\n\n");
+    for (task, _) in &axes.tasks {
+        let mut wins: Vec<(String, Vec<String>)> = Vec::new();
+        for l in &axes.links {
+            let best = axes
+                .laws
+                .iter()
+                .filter_map(|&law| {
+                    let g = group(rows, task, law_name(law), &l.name);
+                    (g.unstable() == 0)
+                        .then(|| g.stats(|r| r.rms_tracking_m).map(|s| (law_name(law), s.0)))
+                        .flatten()
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let name = best
+                .map(|b| b.0.to_string())
+                .unwrap_or_else(|| "no law".into());
+            match wins.iter_mut().find(|w| w.0 == name) {
+                Some(w) => w.1.push(l.name.clone()),
+                None => wins.push((name, vec![l.name.clone()])),
+            }
+        }
+        let parts: Vec<String> = wins
+            .iter()
+            .map(|(law, links)| format!("`{law}` on {}", links.join(", ")))
+            .collect();
+        let _ = write!(
+            out,
+            "- **{task}**: the least tracking error among the laws stable on every seed: {}.",
+            parts.join("; ")
+        );
+        let mut broke = Vec::new();
+        for &law in &axes.laws {
+            let bad: Vec<String> = axes
+                .links
+                .iter()
+                .filter(|l| group(rows, task, law_name(law), &l.name).unstable() > 0)
+                .map(|l| l.name.clone())
+                .collect();
+            if !bad.is_empty() {
+                broke.push(format!("`{}` on {}", law_name(law), bad.join(", ")));
+            }
+        }
+        if broke.is_empty() {
+            out.push_str(" Every law stayed stable on every link.\n");
+        } else {
+            let _ = writeln!(out, " Unstable: {}.", broke.join("; "));
+        }
+    }
+}
+
+/// Write `REPORT.md` and its figures into `dir`.
+#[allow(clippy::too_many_arguments)]
+pub fn write(
+    dir: &Path,
+    axes: &Axes,
+    gains: &GainTable,
+    rows: &[Row],
+    command: &str,
+    no_plots: bool,
+    wall_s: f64,
+) -> Result<()> {
+    let mut out = String::new();
+    let _ = writeln!(out, "# Coupling laws compared\n\nCommand: `{command}` ({} cells in {wall_s:.1} s). Every cell is an offline sampled run, the model a distributed lockstep run equals byte for byte; `teleop compare --cell LAW/LINK/TASK/SEED --out DIR` writes any cell's run folder. Figures: `compare.csv` (one row per cell).", rows.len());
+    task_sections(&mut out, axes, rows);
+    gains_section(&mut out, axes, gains);
+    findings(&mut out, axes, rows);
+    if !no_plots {
+        figures(dir, &mut out, axes, gains, rows)?;
+    }
+    runfolder::files::write_atomic(&dir.join("REPORT.md"), out.as_bytes())
+}
+
+/// Per task, the tables of its figures.
+fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
+    let figures: &[(&str, &str, f64, &dyn Fn(&Row) -> Option<f64>)] = &[
+        (
+            "rms_tracking_m",
+            "RMS tracking error `|x_m - x_s|` (mm)",
+            1e3,
+            &|r: &Row| r.rms_tracking_m,
+        ),
+        (
+            "max_error_m",
+            "largest `|x_m - x_s|` (mm)",
+            1e3,
+            &|r: &Row| r.max_error_m,
+        ),
+    ];
+    for (task, _) in &axes.tasks {
+        let _ = writeln!(out, "\n## Task `{task}`");
+        for (_, what, scale, f) in figures {
+            table(out, axes, rows, task, what, *scale, *f);
+        }
+        match *task {
+            "contact" => {
+                table(out, axes, rows, task, "displayed stiffness, `F_h` against the master's depth past the wall (N/m; the wall: 10000)", 1.0, &|r| r.displayed_stiffness_n_m);
+                table(
+                    out,
+                    axes,
+                    rows,
+                    task,
+                    "peak contact force `|F_e|` (N)",
+                    1.0,
+                    &|r| r.peak_contact_force_n,
+                );
+                table(
+                    out,
+                    axes,
+                    rows,
+                    task,
+                    "force tracking RMS `|F_m(t) - F_e(t - Ts)|` (N)",
+                    1.0,
+                    &|r| r.force_rms_n,
+                );
+            }
+            _ => {
+                table(
+                    out,
+                    axes,
+                    rows,
+                    task,
+                    "drift, `|mean of x_m - x_s|` over the last second (mm)",
+                    1e3,
+                    &|r| r.drift_m,
+                );
+                table(
+                    out,
+                    axes,
+                    rows,
+                    task,
+                    "time from the last input to both arms at rest (s; `-`: never)",
+                    1.0,
+                    &|r| r.settle_s,
+                );
+            }
+        }
+        table(
+            out,
+            axes,
+            rows,
+            task,
+            "passivity margin: the most negative energy a port observed or the channel stored (J)",
+            1.0,
+            &|r| r.passivity_min_j,
+        );
+    }
+}
+
+/// The gains each law used on each link.
+fn gains_section(out: &mut String, axes: &Axes, gains: &GainTable) {
+    out.push_str("\n## Gains\n\nPer law and link, `Km Bm Ks Bs` (N/m, N s/m); `tuned`: chosen by `--tune` from the 3 x 3 grid around the defaults, else the documented default for the link's class (`common::compare::default_gains`).\n\n| law |");
+    for l in &axes.links {
+        let _ = write!(out, " {} ({}) |", l.name, l.class().name());
+    }
+    out.push_str("\n|---|");
+    for _ in &axes.links {
+        out.push_str("---|");
+    }
+    out.push('\n');
+    for &law in &axes.laws {
+        let _ = write!(out, "| {} |", law_name(law));
+        for l in &axes.links {
+            let (g, tuned) = gains[&(law_name(law).to_string(), l.name.clone())];
+            let _ = write!(
+                out,
+                " {} {} {} {}{} |",
+                g.k_m,
+                g.b_m,
+                g.k_s,
+                g.b_s,
+                if tuned { " tuned" } else { "" }
+            );
+        }
+        out.push('\n');
+    }
+}
+
+/// The heat maps and the curves, into `dir/plots/`.
+fn figures(
+    dir: &Path,
+    out: &mut String,
+    axes: &Axes,
+    gains: &GainTable,
+    rows: &[Row],
+) -> Result<()> {
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots)?;
+    out.push_str("\n## Figures\n\n");
+    for (task, _) in &axes.tasks {
+        let name = format!("heatmap-tracking-{task}");
+        report::write_heatmap(
+            &plots,
+            &heatmap(
+                axes,
+                rows,
+                task,
+                &name,
+                &format!(
+                    "{task}: RMS tracking error (mm), median over seeds; x = unstable on some seed"
+                ),
+                "link (colour: log scale)",
+                1e3,
+                &|r| r.rms_tracking_m,
+            ),
+        )?;
+        let _ = writeln!(out, "![{name}](plots/{name}.png)\n");
+    }
+    if axes.tasks.iter().any(|t| t.0 == "contact") {
+        let name = "heatmap-displayed-stiffness";
+        report::write_heatmap(
+            &plots,
+            &heatmap(
+                axes,
+                rows,
+                "contact",
+                name,
+                "contact: displayed stiffness (N/m; the wall is 10000), median over seeds",
+                "link (colour: log scale)",
+                1.0,
+                &|r| r.displayed_stiffness_n_m,
+            ),
+        )?;
+        let _ = writeln!(out, "![{name}](plots/{name}.png)\n");
+    }
+    if axes.tasks.iter().any(|t| t.0 == "free") {
+        let fig = curves(axes, gains, curve_link(&axes.links))?;
+        report::write_figure(&plots, &fig)?;
+        out.push_str("![tracking-curves](plots/tracking-curves.png)\n");
+    }
+    Ok(())
+}
