@@ -47,23 +47,16 @@ pub fn run(args: EmulatorArgs) -> Result<()> {
     let stop = StopFlag::install()?;
     let clock = Arc::new(SystemClock::new(args.node.sleep));
     // The live view first: an address that cannot be bound is bad input, before any waiting.
-    let live = match &args.live {
-        Some(addr) => {
-            let l = telemetry::Live::start(addr)
-                .map_err(|e| runfolder::exit::BadInput(e.to_string()))?;
-            tracing::info!(
-                "channel-emulator: live view on ws://{} (Foxglove: open a connection to it)",
-                l.addr()
-            );
-            Some(l)
-        }
-        None => None,
-    };
+    let (live, forward) = live_view(&args, &loaded)?;
     let session = net::session::open(args.node.zenoh.config(
         Identity::ChannelEmulator,
         &[],
         &[DEFAULT_ENDPOINT],
     )?)?;
+    let input_counts = live.as_ref().and_then(|l| l.inputs.clone());
+    if let (Some(rx), Some((name, _))) = (forward, sessions.first()) {
+        forward_inputs(&session, name, rx)?;
+    }
     let result = match sessions.as_slice() {
         [(name, out)] => session::serve(
             &session::Served {
@@ -136,5 +129,81 @@ pub fn run(args: EmulatorArgs) -> Result<()> {
         }
     };
     net::session::close_within(session, net::session::CLOSE_WITHIN);
+    if let (Some(counts), Some((_, out))) = (input_counts, sessions.first()) {
+        let counts = counts.lock().map(|c| c.clone()).unwrap_or_default();
+        tracing::info!(
+            "channel-emulator: operator inputs from the live view: {} taken, refused {:?}",
+            counts.accepted,
+            counts.refused
+        );
+        runfolder::files::write_json(&out.join("operator_inputs.json"), &counts)?;
+    }
     result
+}
+
+/// Publish each input the live view took to the master of session `name`.
+fn forward_inputs(
+    z: &zenoh::Session,
+    name: &str,
+    rx: std::sync::mpsc::Receiver<common::hand::HandInput>,
+) -> Result<()> {
+    use zenoh::Wait;
+    let key = net::session::Keys::new(name)?.operator();
+    let (z, name) = (z.clone(), name.to_string());
+    std::thread::Builder::new()
+        .name("operator inputs".into())
+        .spawn(move || {
+            for (seq, input) in rx.into_iter().enumerate() {
+                let msg = net::wire::OperatorMsg {
+                    session: name.clone(),
+                    seq: seq as u64,
+                    send_unix_ns: std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |d| d.as_nanos() as u64),
+                    input: net::wire::OperatorInput::of(input),
+                };
+                if let Err(e) = z.put(&key, net::wire::encode(&msg)).wait() {
+                    tracing::warn!("channel-emulator: operator input not sent: {e}");
+                }
+            }
+        })?;
+    Ok(())
+}
+
+/// The live view, if asked for (an address that cannot be bound is bad input, before any
+/// waiting), and, when a person drives the master from it, the queue of their inputs.
+#[allow(clippy::type_complexity)]
+fn live_view(
+    args: &EmulatorArgs,
+    loaded: &runfolder::scenario::LoadedScenario,
+) -> Result<(
+    Option<telemetry::Live>,
+    Option<std::sync::mpsc::Receiver<common::hand::HandInput>>,
+)> {
+    // A person drives the master from the live view: its inputs, parsed there, go straight
+    // to the master (never through the delayed channel) from a thread of their own.
+    let (inputs, forward) = match (&loaded.scenario.hand, &args.live) {
+        (common::hand::Hand::Live(_), Some(_)) => {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<common::hand::HandInput>(1024);
+            let sink: telemetry::live::InputSink = Arc::new(move |input| {
+                // A full queue drops the input (the master's own queue counts floods).
+                let _ = tx.try_send(input);
+            });
+            (Some(sink), Some(rx))
+        }
+        _ => (None, None),
+    };
+    let live = match &args.live {
+        Some(addr) => {
+            let l = telemetry::Live::start_with_inputs(addr, inputs)
+                .map_err(|e| runfolder::exit::BadInput(e.to_string()))?;
+            tracing::info!(
+                "channel-emulator: live view on ws://{} (Foxglove: open a connection to it)",
+                l.addr()
+            );
+            Some(l)
+        }
+        None => None,
+    };
+    Ok((live, forward))
 }

@@ -16,6 +16,7 @@ pub mod controller;
 pub mod coupling;
 pub mod delay;
 pub mod environment;
+pub mod hand;
 pub mod link;
 pub mod metrics;
 pub mod operator;

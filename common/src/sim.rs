@@ -55,13 +55,22 @@ pub enum SimError {
     /// keeps energy accounts per sample, needs the sampled model.
     #[error("the continuous-delay model runs the paper's law only; coupling.law = \"{0}\" needs --delay-model sampled (its waves and energy accounts are per sample)")]
     ContinuousNeedsPaper(&'static str),
+    /// A live operator is a person: there is nobody to drive an offline run.
+    #[error("operator.kind = \"live\" needs a person: drive it with `teleop run` (the live view's panels or --operator keyboard); its run folder's scenario.toml replays the session offline (kind = \"recorded\")")]
+    LiveOperator,
+    /// A recorded session sets its targets at ticks: the continuous model has none.
+    #[error(
+        "operator.kind = \"recorded\" sets its targets at ticks: it needs --delay-model sampled"
+    )]
+    RecordedNeedsSampled,
 }
 
 impl DelayModel {
     /// The model `teleop sim` uses when none is asked for: the paper's continuous model for
     /// its law, the sampled model for the others.
     pub fn default_for(sc: &Scenario) -> DelayModel {
-        if sc.coupling == crate::coupling::CouplingLaw::Paper {
+        if sc.coupling == crate::coupling::CouplingLaw::Paper && sc.hand == crate::hand::Hand::Model
+        {
             DelayModel::Continuous
         } else {
             DelayModel::Sampled
@@ -129,6 +138,13 @@ pub fn simulate_into(
     model: DelayModel,
     sink: &mut dyn Sink,
 ) -> Result<SimEnd, SimError> {
+    match scenario.hand {
+        crate::hand::Hand::Live(_) => return Err(SimError::LiveOperator),
+        crate::hand::Hand::Recorded(_) if model == DelayModel::Continuous => {
+            return Err(SimError::RecordedNeedsSampled)
+        }
+        _ => {}
+    }
     match model {
         DelayModel::Continuous => {
             if scenario.coupling != crate::coupling::CouplingLaw::Paper {

@@ -240,6 +240,9 @@ pub struct ArmLoop {
     stepped: u64,
     contact: ContactMeter,
     law: LawState,
+    /// A recorded session (the master of `[operator] kind = "recorded"`): the targets and
+    /// the ticks they take effect, and the next one due.
+    hand: Option<(crate::hand::Recording, usize)>,
 }
 
 /// What the coupling law keeps from tick to tick.
@@ -275,6 +278,26 @@ impl ArmLoop {
             stepped: 0,
             contact: ContactMeter::default(),
             law: LawState::default(),
+            hand: match (&sc.hand, side) {
+                (crate::hand::Hand::Recorded(r), Side::Master) => Some((r.clone(), 0)),
+                _ => None,
+            },
+        }
+    }
+
+    /// The recorded session's target that takes effect at tick `i`, if one does.
+    fn recorded_target(&mut self, i: u64) -> Option<Vec2> {
+        let (events, next) = self.hand.as_mut()?;
+        let &(_, target) = events.get(*next).filter(|e| e.0 == i)?;
+        *next += 1;
+        Some(target)
+    }
+
+    /// Set the operator's target (a person's hand, `[operator] kind = "live"` or
+    /// `"recorded"`) from this tick on: the impedance hand pulls toward `target_m`.
+    pub fn set_hand_target(&mut self, target_m: Vec2) {
+        if let crate::operator::Operator::Impedance { center_m, .. } = &mut self.arm.operator {
+            *center_m = target_m;
         }
     }
 
@@ -342,6 +365,9 @@ impl ArmLoop {
     /// and step to `t_{i+1}` (the last tick, `i = steps`, only logs).
     pub fn finish(&mut self, i: u64, held: Held) -> TickOutcome {
         let t = self.t_s(i);
+        if let Some(target) = self.recorded_target(i) {
+            self.set_hand_target(target);
+        }
         if held.fresh {
             self.monitor.on_sample(t);
         }

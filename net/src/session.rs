@@ -232,6 +232,10 @@ impl Keys {
     pub fn delayed(&self, side: common::Side) -> String {
         format!("{}/{}/state/delayed", self.root, side.name())
     }
+    /// Where a person's inputs reach the master (`[operator] kind = "live"`).
+    pub fn operator(&self) -> String {
+        format!("{}/operator", self.root)
+    }
     /// Where `side` publishes its telemetry (logged rows and log lines).
     pub fn telemetry(&self, side: common::Side) -> String {
         format!("{}/{}/telemetry", self.root, side.name())

@@ -153,6 +153,26 @@ pub struct ArmReport {
     /// budget).
     #[serde(default)]
     pub port: common::metrics::passivity::PortFigures,
+    /// A person's hand (the master of `[operator] kind = "live"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<HandReport>,
+}
+
+/// `hand` of `master.json`: what a person's inputs did.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct HandReport {
+    /// Inputs that arrived on the operator topic.
+    pub received: u64,
+    /// Refused, by reason (`checksum`, `value`, `malformed`, `session`, ...).
+    pub refused: std::collections::BTreeMap<String, u64>,
+    /// Dropped because more than a tick's queue arrived before the next tick.
+    pub flood_dropped: u64,
+    /// Targets pulled back onto the workspace.
+    pub clamped: u64,
+    /// Ticks at which the target changed (rows of `operator.csv`).
+    pub targets: u64,
+    /// From an input's sending to the tick that used it, us.
+    pub latency_us: crate::timing::Spread,
 }
 
 impl ArmRow {

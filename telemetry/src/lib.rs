@@ -23,6 +23,7 @@ pub mod live;
 pub mod mcap_log;
 pub mod messages;
 pub mod offline;
+pub mod operator;
 pub mod recorder;
 pub mod scene;
 

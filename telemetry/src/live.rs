@@ -29,8 +29,49 @@ pub enum LiveError {
     },
 }
 
+/// Where a person's inputs from the app go (`[operator] kind = "live"`): called on the live
+/// view's thread, must not block.
+pub type InputSink = Arc<dyn Fn(common::hand::HandInput) + Send + Sync>;
+
+/// What the live view did with what clients published.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InputCounts {
+    /// Messages taken as inputs.
+    pub accepted: u64,
+    /// Refused, by reason (`topic`, `json`, `value`).
+    pub refused: std::collections::BTreeMap<String, u64>,
+}
+
+/// Takes what clients publish (the client-publish capability).
+struct Inputs {
+    sink: InputSink,
+    counts: Arc<std::sync::Mutex<InputCounts>>,
+}
+
+impl foxglove::websocket::ServerListener for Inputs {
+    fn on_message_data(
+        &self,
+        _client: foxglove::websocket::Client,
+        channel: &foxglove::websocket::ClientChannel,
+        payload: &[u8],
+    ) {
+        let parsed = crate::operator::parse(&channel.topic, payload);
+        if let Ok(mut c) = self.counts.lock() {
+            match parsed {
+                Ok(_) => c.accepted += 1,
+                Err(why) => *c.refused.entry(why.to_string()).or_default() += 1,
+            }
+        }
+        if let Ok(input) = parsed {
+            (self.sink)(input);
+        }
+    }
+}
+
 /// A running live view.
 pub struct Live {
+    /// What clients published, if they may (see [`Live::start_with_inputs`]).
+    pub inputs: Option<Arc<std::sync::Mutex<InputCounts>>>,
     context: Arc<Context>,
     server: Option<foxglove::WebSocketServerHandle>,
     runtime: Option<tokio::runtime::Runtime>,
@@ -56,6 +97,12 @@ pub fn check_addr(addr: &str) -> Result<(), LiveError> {
 impl Live {
     /// Serve on `addr` (`IP:PORT`; port 0: any free one).
     pub fn start(addr: &str) -> Result<Live, LiveError> {
+        Live::start_with_inputs(addr, None)
+    }
+
+    /// [`Live::start`], and with `inputs` let clients publish a person's inputs on
+    /// [`crate::operator::TOPICS`] (JSON), each parsed at the edge and handed to `inputs`.
+    pub fn start_with_inputs(addr: &str, inputs: Option<InputSink>) -> Result<Live, LiveError> {
         let parsed = parse(addr)?;
         let bind = |reason: String| LiveError::Bind {
             addr: addr.to_string(),
@@ -68,7 +115,20 @@ impl Live {
             .build()
             .map_err(|e| bind(e.to_string()))?;
         let context = Context::new();
-        let server = WebSocketServer::new()
+        let counts = inputs
+            .as_ref()
+            .map(|_| Arc::new(std::sync::Mutex::new(InputCounts::default())));
+        let mut server = WebSocketServer::new();
+        if let (Some(sink), Some(counts)) = (inputs, &counts) {
+            server = server
+                .capabilities([foxglove::websocket::Capability::ClientPublish])
+                .supported_encodings(["json"])
+                .listener(Arc::new(Inputs {
+                    sink,
+                    counts: counts.clone(),
+                }));
+        }
+        let server = server
             .name(format!("teleop {}", env!("CARGO_PKG_VERSION")))
             .bind(parsed.ip().to_string(), parsed.port())
             .context(&context)
@@ -77,6 +137,7 @@ impl Live {
             .map_err(|e| bind(e.to_string()))?;
         let addr = SocketAddr::new(parsed.ip(), server.port());
         Ok(Live {
+            inputs: counts,
             context,
             server: Some(server),
             runtime: Some(runtime),

@@ -69,6 +69,15 @@ pub fn run(args: SimArgs) -> Result<()> {
         None => DelayModel::default_for(sc),
         Some(m) => DelayModel::from(m),
     };
+    match (&sc.hand, model) {
+        (common::hand::Hand::Live(_), _) => {
+            return Err(BadInput(common::sim::SimError::LiveOperator.to_string()).into())
+        }
+        (common::hand::Hand::Recorded(_), DelayModel::Continuous) => {
+            return Err(BadInput(common::sim::SimError::RecordedNeedsSampled.to_string()).into())
+        }
+        _ => {}
+    }
     if model == DelayModel::Continuous && sc.coupling != common::coupling::CouplingLaw::Paper {
         return Err(BadInput(format!(
             "--delay-model continuous: {}",

@@ -203,6 +203,12 @@ pub fn run_grid(
 
 pub fn run(args: SweepArgs) -> Result<()> {
     let loaded = args.scenario.load()?;
+    if loaded.scenario.hand != common::hand::Hand::Model {
+        return Err(BadInput(
+            "teleop sweep: operator.kind = \"live\" or \"recorded\" is one session, not a model to sweep".into(),
+        )
+        .into());
+    }
     let kms = grid("km", &args.km)?;
     let bms = grid("bm", &args.bm)?;
     for (key, v) in [

@@ -8,6 +8,7 @@
 
 mod coupling;
 mod files;
+mod hand;
 mod layer;
 mod overrides;
 mod presets;
@@ -167,6 +168,8 @@ pub struct Scenario {
     pub link: LinkConfig,
     /// The coupling law (both sides run it).
     pub coupling: crate::coupling::CouplingLaw,
+    /// Where the operator's target comes from (`live`, `recorded`; the model otherwise).
+    pub hand: crate::hand::Hand,
     /// The raw form, for writing the resolved scenario back out.
     pub raw: RawScenario,
 }

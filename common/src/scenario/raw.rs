@@ -361,6 +361,41 @@ pub enum RawOperator {
         /// N s/m, >= 0.
         damping_n_s_m: f64,
     },
+    /// A person's hand: the impedance hand with a target moved from outside while the run
+    /// goes (`teleop run` only; see `common::hand`).
+    Live {
+        /// The target before any input, m.
+        start_m: [f64; 2],
+        /// N/m, >= 0.
+        stiffness_n_m: f64,
+        /// N s/m, >= 0.
+        damping_n_s_m: f64,
+        /// The workspace: a disc of this radius around the base, m (default 0.95 of the
+        /// slave's reach).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reach_m: Option<f64>,
+        /// The speed at which the target moves to a clicked point, m/s (default 0.5).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rate_m_s: Option<f64>,
+        /// A velocity command lasts this long after the last one, s (default 0.3).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        hold_s: Option<f64>,
+        /// The keyboard's step per arrow key, m (default 0.01).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        step_m: Option<f64>,
+    },
+    /// A live session replayed: the same hand, its target set to `targets` at their ticks.
+    Recorded {
+        /// The target before the first entry, m.
+        start_m: [f64; 2],
+        /// N/m, >= 0.
+        stiffness_n_m: f64,
+        /// N s/m, >= 0.
+        damping_n_s_m: f64,
+        /// `[tick, x1_m, x2_m]`, ticks strictly increasing: from that tick on, the target.
+        #[serde(default)]
+        targets: Vec<[f64; 3]>,
+    },
 }
 
 fn default_ramp() -> f64 {

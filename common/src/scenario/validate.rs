@@ -62,6 +62,7 @@ impl Scenario {
         master.controller.law = coupling;
         slave.controller.law = coupling;
         let operator = operator(&raw.operator)?;
+        let hand = super::hand::hand(&raw.operator, &slave, steps)?;
         let environment = environment(&raw.environment, &slave)?;
         let timeout_s = match raw.link.timeout_s {
             Some(t) => positive("link.timeout_s", t)?,
@@ -96,6 +97,7 @@ impl Scenario {
             channel,
             link,
             coupling,
+            hand,
             raw,
         })
     }
@@ -127,7 +129,7 @@ pub(super) fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
     }
 }
 
-fn vec2(key: &str, v: [f64; 2]) -> Result<Vec2, ScenarioError> {
+pub(super) fn vec2(key: &str, v: [f64; 2]) -> Result<Vec2, ScenarioError> {
     if v.iter().all(|c| c.is_finite()) {
         Ok(Vec2::new(v[0], v[1]))
     } else {
@@ -364,6 +366,25 @@ fn operator(raw: &RawOperator) -> Result<Operator, ScenarioError> {
             center_m: vec2("operator.center_m", center_m)?,
             radius_m: non_negative("operator.radius_m", radius_m)?,
             omega_rad_s: finite("operator.omega_rad_s", omega_rad_s)?,
+            stiffness_n_m: non_negative("operator.stiffness_n_m", stiffness_n_m)?,
+            damping_n_s_m: non_negative("operator.damping_n_s_m", damping_n_s_m)?,
+        },
+        // A person's hand: the impedance hand, its target still until something moves it.
+        RawOperator::Live {
+            start_m,
+            stiffness_n_m,
+            damping_n_s_m,
+            ..
+        }
+        | RawOperator::Recorded {
+            start_m,
+            stiffness_n_m,
+            damping_n_s_m,
+            ..
+        } => Operator::Impedance {
+            center_m: vec2("operator.start_m", start_m)?,
+            radius_m: 0.0,
+            omega_rad_s: 0.0,
             stiffness_n_m: non_negative("operator.stiffness_n_m", stiffness_n_m)?,
             damping_n_s_m: non_negative("operator.damping_n_s_m", damping_n_s_m)?,
         },

@@ -15,6 +15,7 @@
 //! - `sender`: the thread that publishes states and telemetry;
 //! - `rows`: the thread that writes `<side>.csv`.
 
+mod hand;
 mod rows;
 mod sender;
 
@@ -67,6 +68,8 @@ struct ArmNode<'a> {
     inbox: Arc<Mutex<Inbox>>,
     receipts: start::Receipts,
     epoch: u64,
+    /// A person's hand (the master of `[operator] kind = "live"`).
+    hand: Option<hand::LiveHand>,
     // Held until the end: the subscription to the delayed input and the liveliness token.
     subscription: zenoh::pubsub::Subscriber<()>,
     token: zenoh::liveliness::LivelinessToken,
@@ -140,6 +143,24 @@ impl<'a> ArmNode<'a> {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.delayed(remote)))?
         };
+        let hand = match (&sc.hand, side) {
+            (common::hand::Hand::Live(config), Side::Master) => {
+                if lockstep.is_some() {
+                    return Err(runfolder::exit::BadInput(
+                        "operator.kind = \"live\" needs the real clock: a person does not wait for a lockstep grant (replay the session's scenario.toml in lockstep)".into(),
+                    )
+                    .into());
+                }
+                Some(hand::LiveHand::start(
+                    &session,
+                    &keys,
+                    &args.session,
+                    *config,
+                    &args.out,
+                )?)
+            }
+            _ => None,
+        };
         let receipts = start::Receipts::watch(&session, &keys, &args.session)?;
         let (epoch, token) = start::arm_wait_for_start(
             &session,
@@ -179,6 +200,7 @@ impl<'a> ArmNode<'a> {
             subscription,
             token,
             loaded,
+            hand,
         })
     }
 
@@ -244,6 +266,10 @@ impl<'a> ArmNode<'a> {
             .await_inputs(i)
             .map_err(|e| format!("{side}: {e}"))?;
         let t = ran.arm.t_s(i);
+        if let Some(hand) = &mut self.hand {
+            hand.tick(i, t, sc.dt_s, self.clock.now_unix_ns(), &mut ran.arm)
+                .map_err(|e| format!("{side}: operator.csv: {e:#}"))?;
+        }
         let held = self.inbox.lock().expect("inbox lock").release(t);
         let out = ran.arm.finish(i, held);
         if let Some(change) = out.link_change {
@@ -280,6 +306,7 @@ impl ArmNode<'_> {
             epoch,
             subscription,
             token,
+            hand,
             ..
         } = self;
         let sc = &loaded.scenario;
@@ -339,6 +366,7 @@ impl ArmNode<'_> {
             saturated_ticks: arm.saturated_ticks(),
             contact: arm.contact(),
             port: arm.energy().into(),
+            hand: hand.map(|h| h.finish()).transpose()?,
         };
         rows.finish()?;
         runfolder::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;

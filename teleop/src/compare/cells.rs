@@ -3,9 +3,10 @@
 //! figures ([`RunMetrics`]); the run's rows are dropped as soon as its row is made.
 
 use common::compare::{law_name, Gains, Link};
+use common::metrics::MetricsStream;
 use common::metrics::RunMetrics;
 use common::scenario::{LawName, Scenario};
-use common::sim::{simulate, DelayModel};
+use common::sim::{simulate_into, DelayModel, Sink};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -57,12 +58,24 @@ impl Cell {
         )
     }
 
-    /// Run it and make its row.
+    /// Run it and make its row. Nothing of the run is kept but its figures: each row goes
+    /// into the figures as it is made (the same `MetricsStream` as `teleop sim`'s).
     pub fn run(&self) -> Row {
         let started = Instant::now();
-        let metrics = simulate(&self.scenario, DelayModel::Sampled).map(|out| out.metrics);
+        let mut figures = Figures(MetricsStream::new(&self.scenario));
+        let end = simulate_into(&self.scenario, DelayModel::Sampled, &mut figures);
+        let metrics = end.map(|end| figures.0.finish(end.contact, end.ports));
         let wall_ms = started.elapsed().as_secs_f64() * 1e3;
         Row::new(self, metrics.ok().as_ref(), wall_ms)
+    }
+}
+
+/// The sink of a cell: its rows into its figures, the rest dropped.
+struct Figures(MetricsStream);
+
+impl Sink for Figures {
+    fn row(&mut self, row: &common::sim::TrajectoryRow) {
+        self.0.push(row);
     }
 }
 

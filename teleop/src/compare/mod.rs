@@ -191,8 +191,15 @@ fn axes(args: &CompareArgs) -> Result<Axes> {
     for link in &axes.links {
         for (task, text) in &axes.tasks {
             for &law in &axes.laws {
-                link.scenario(text, law, 1, matrix::Gains::PAPER, &axes.sets)
+                let sc = link
+                    .scenario(text, law, 1, matrix::Gains::PAPER, &axes.sets)
                     .map_err(|e| BadInput(format!("task {task} on link {}: {e}", link.name)))?;
+                if sc.hand != common::hand::Hand::Model {
+                    return Err(BadInput(format!(
+                        "--set: task {task}: the tasks' operators are part of the comparison (operator.kind cannot be live or recorded)"
+                    ))
+                    .into());
+                }
             }
         }
     }

@@ -10,6 +10,10 @@ use common::compare::{law_name, Link, LinkClass};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// A figure of the rows: its column, what it is (with the unit shown), the factor to that
+/// unit, and how to read it from a row.
+type Measure<'a> = (&'a str, &'a str, f64, &'a dyn Fn(&Row) -> Option<f64>);
+
 /// The cells of one task, law and link.
 struct Group<'a> {
     rows: Vec<&'a Row>,
@@ -111,7 +115,6 @@ fn heatmap(
     task: &str,
     name: &str,
     title: &str,
-    legend: &str,
     scale: f64,
     f: &dyn Fn(&Row) -> Option<f64>,
 ) -> HeatMap {
@@ -129,7 +132,7 @@ fn heatmap(
     HeatMap {
         name: name.into(),
         title: title.into(),
-        legend: legend.into(),
+        legend: "link (colour: log scale)".into(),
         rows: axes.laws.iter().map(|l| law_name(*l).to_string()).collect(),
         cols: axes.links.iter().map(|l| l.name.clone()).collect(),
         values,
@@ -263,7 +266,7 @@ pub fn write(
 
 /// Per task, the tables of its figures.
 fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
-    let figures: &[(&str, &str, f64, &dyn Fn(&Row) -> Option<f64>)] = &[
+    let figures: &[Measure] = &[
         (
             "rms_tracking_m",
             "RMS tracking error `|x_m - x_s|` (mm)",
@@ -389,8 +392,7 @@ fn figures(
                 &format!(
                     "{task}: RMS tracking error (mm), median over seeds; x = unstable on some seed"
                 ),
-                "link (colour: log scale)",
-                1e3,
+                                1e3,
                 &|r| r.rms_tracking_m,
             ),
         )?;
@@ -406,8 +408,7 @@ fn figures(
                 "contact",
                 name,
                 "contact: displayed stiffness (N/m; the wall is 10000), median over seeds",
-                "link (colour: log scale)",
-                1.0,
+                                1.0,
                 &|r| r.displayed_stiffness_n_m,
             ),
         )?;

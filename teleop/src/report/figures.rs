@@ -41,6 +41,7 @@ pub(super) fn figures(d: &RunData) -> Result<Vec<Figure>> {
     let mut figs = vec![positions_figure(d), tracking_figure(d)];
     figs.extend(delay_figures(d)?);
     figs.push(operator_figure(d));
+    figs.extend(hand_figure(d));
     if !d.scenario.environment.is_empty() {
         figs.extend(contact_figures(d));
     }
@@ -170,6 +171,63 @@ fn operator_figure(d: &RunData) -> Figure {
             ],
         )],
     }
+}
+
+/// A person's session (`[operator] kind = "recorded"`, what a live run's folder holds): the
+/// hand's target against the master's and the slave's positions, coordinate by coordinate.
+fn hand_figure(d: &RunData) -> Option<Figure> {
+    let common::hand::Hand::Recorded(events) = &d.scenario.hand else {
+        return None;
+    };
+    let common::operator::Operator::Impedance {
+        center_m: start, ..
+    } = d.scenario.operator
+    else {
+        return None;
+    };
+    let end_s = d.scenario.duration_s;
+    let target = |k: usize| -> Vec<(f64, f64)> {
+        // A step line: the target holds from its tick to the next.
+        let mut pts = vec![(0.0, start[k])];
+        for &(tick, p) in events.iter() {
+            let t = d.scenario.t_s(tick);
+            pts.push((t, pts[pts.len() - 1].1));
+            pts.push((t, p[k]));
+        }
+        pts.push((end_s, pts[pts.len() - 1].1));
+        pts
+    };
+    let r = &d.rows;
+    let coord = |k: usize| {
+        panel(
+            &format!("x{}", k + 1),
+            "m",
+            vec![
+                line(&format!("target x{}", k + 1), GREY, target(k)),
+                line(
+                    &format!("master x{}", k + 1),
+                    BLUE,
+                    series_of(r, |r| r.x_m[k]),
+                ),
+                line(
+                    &format!("slave x{}", k + 1),
+                    RED,
+                    series_of(r, |r| r.x_s[k]),
+                ),
+            ],
+        )
+    };
+    Some(Figure {
+        name: "operator_target".into(),
+        title: title(
+            d,
+            &format!(
+                "a person's session: {} target changes and the arms",
+                events.len()
+            ),
+        ),
+        panels: vec![coord(0), coord(1)],
+    })
 }
 
 /// The adaptive sides' gravity estimates against the true `a`.

@@ -13,6 +13,7 @@ mod collect;
 mod compare;
 mod healthcheck;
 pub mod pairs;
+mod replay;
 mod summary;
 mod supervise;
 
@@ -116,6 +117,22 @@ pub fn run(args: RunArgs) -> Result<()> {
             net::node::MAX_SESSIONS
         ))
         .into());
+    }
+    if let common::hand::Hand::Live(_) = sc.hand {
+        let why = if args.clock == ClockMode::Lockstep {
+            Some("--clock lockstep: a person does not wait for virtual time (replay the session's scenario.toml in lockstep)")
+        } else if args.pairs > 1 {
+            Some("--pairs: one person drives one master")
+        } else if args.tls.is_some() {
+            Some("--tls: the secure mode has no identity for operator input yet")
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            return Err(
+                runfolder::exit::BadInput(format!("operator.kind = \"live\" with {why}")).into(),
+            );
+        }
     }
     if let Some(tls) = &args.tls {
         // Refuse a folder without every program's files before anything is written.
@@ -264,6 +281,15 @@ pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Resul
         return Err(e);
     }
     let wall_time_s = started.elapsed().as_secs_f64();
+    // A person drove it: the session becomes the folder's scenario, and the run is judged
+    // against that replay.
+    let replay;
+    let loaded = if let common::hand::Hand::Live(_) = loaded.scenario.hand {
+        replay = replay::recorded(dir, loaded)?;
+        &replay
+    } else {
+        loaded
+    };
     let summary = summarize(dir, loaded, &launch.session, Some(wall_time_s))?;
     runfolder::files::write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)

@@ -1,0 +1,141 @@
+//! The master's live hand (`[operator] kind = "live"`): a person's inputs arrive on
+//! `teleop/<s>/operator` (straight from their source, never through the delayed channel),
+//! each decoded and checked at the edge, counted by reason when refused; a bounded queue (a
+//! flood is dropped and counted); at each tick the inputs that arrived are given to the
+//! [`Shaper`], the tick's target set on the arm and, when it changed, written to
+//! `operator.csv` (`tick,t_s,x1_m,x2_m`): the session, which `teleop run` turns into the run
+//! folder's replayable `scenario.toml`.
+
+use crate::session::Keys;
+use crate::stats::TimingSeries;
+use crate::wire::{decode, OperatorInput, OperatorMsg};
+use anyhow::{Context, Result};
+use common::hand::{HandConfig, Shaper};
+use common::tick::ArmLoop;
+use common::Vec2;
+use runfolder::arm::HandReport;
+use std::collections::{BTreeMap, VecDeque};
+use std::io::Write as _;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use zenoh::Wait;
+
+/// Inputs waiting for the next tick, at most.
+pub const MAX_PENDING: usize = 1024;
+
+#[derive(Default)]
+struct Pending {
+    inputs: VecDeque<(OperatorInput, u64)>,
+    received: u64,
+    refused: BTreeMap<String, u64>,
+    flood: u64,
+}
+
+/// The live hand of a master.
+pub struct LiveHand {
+    shaper: Shaper,
+    pending: Arc<Mutex<Pending>>,
+    file: std::io::BufWriter<std::fs::File>,
+    last: Vec2,
+    targets: u64,
+    latency_us: TimingSeries,
+    _subscription: zenoh::pubsub::Subscriber<()>,
+}
+
+impl LiveHand {
+    /// Subscribe to the operator's inputs of `session` and open `dir/operator.csv`.
+    pub fn start(
+        z: &zenoh::Session,
+        keys: &Keys,
+        session: &str,
+        config: HandConfig,
+        dir: &Path,
+    ) -> Result<LiveHand> {
+        let pending = Arc::new(Mutex::new(Pending::default()));
+        let sink = pending.clone();
+        let ours = session.to_string();
+        let subscription = z
+            .declare_subscriber(keys.operator())
+            .callback(move |sample| {
+                let msg = decode::<OperatorMsg>(&sample.payload().to_bytes());
+                let Ok(mut p) = sink.lock() else { return };
+                p.received += 1;
+                let why = match msg {
+                    Err(e) => e.reason(),
+                    Ok(m) if m.session != ours => "session",
+                    Ok(_) if p.inputs.len() >= MAX_PENDING => "flood",
+                    Ok(m) => {
+                        p.inputs.push_back((m.input, m.send_unix_ns));
+                        return;
+                    }
+                };
+                if why == "flood" {
+                    p.flood += 1;
+                } else {
+                    *p.refused.entry(why.to_string()).or_default() += 1;
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.operator()))?;
+        let path = dir.join("operator.csv");
+        let mut file = std::io::BufWriter::new(
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
+        );
+        writeln!(file, "tick,t_s,x1_m,x2_m")?;
+        Ok(LiveHand {
+            shaper: Shaper::new(config),
+            last: config.start_m,
+            pending,
+            file,
+            targets: 0,
+            latency_us: TimingSeries::new(),
+            _subscription: subscription,
+        })
+    }
+
+    /// Before tick `i` at `t_s` (wall clock `now_unix_ns`): take what arrived, set the tick's
+    /// target on `arm`, record it if it changed.
+    pub fn tick(
+        &mut self,
+        i: u64,
+        t_s: f64,
+        dt_s: f64,
+        now_unix_ns: u64,
+        arm: &mut ArmLoop,
+    ) -> Result<()> {
+        let arrived: Vec<(OperatorInput, u64)> = match self.pending.lock() {
+            Ok(mut p) => p.inputs.drain(..).collect(),
+            Err(_) => Vec::new(),
+        };
+        for (input, sent_ns) in arrived {
+            self.shaper.input(input.hand(), t_s);
+            self.latency_us
+                .record_us(now_unix_ns.saturating_sub(sent_ns) as f64 * 1e-3);
+        }
+        let target = self.shaper.tick(t_s, dt_s);
+        if target != self.last {
+            arm.set_hand_target(target);
+            self.last = target;
+            self.targets += 1;
+            writeln!(self.file, "{i},{t_s},{},{}", target[0], target[1])?;
+        }
+        Ok(())
+    }
+
+    /// The figures for `master.json`, the file flushed.
+    pub fn finish(mut self) -> Result<HandReport> {
+        self.file.flush()?;
+        let p = self
+            .pending
+            .lock()
+            .map_err(|_| anyhow::anyhow!("hand queue lock"))?;
+        Ok(HandReport {
+            received: p.received,
+            refused: p.refused.clone(),
+            flood_dropped: p.flood,
+            clamped: self.shaper.clamped,
+            targets: self.targets,
+            latency_us: self.latency_us.spread(),
+        })
+    }
+}
