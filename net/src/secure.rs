@@ -10,10 +10,15 @@
 //!
 //! | identity           | may put                          | receives (egress from the emulator)        |
 //! |--------------------|----------------------------------|--------------------------------------------|
-//! | `master`           | `teleop/*/master/{state,telemetry}` | `start`, `slave/state/delayed`             |
+//! | `master`           | `teleop/*/master/{state,telemetry}` | `start`, `slave/state/delayed`, `operator` |
 //! | `slave`            | `teleop/*/slave/{state,telemetry}`  | `start`, `master/state/delayed`            |
-//! | `channel-emulator` | `start`, `*/state/delayed`       | the arms' raw states and telemetry         |
-//! | `observer`         | nothing                          | raw and delayed states (the live view)     |
+//! | `channel-emulator` | `start`, `*/state/delayed`, `operator` | the arms' raw states and telemetry      |
+//! | `observer`         | nothing (may subscribe to `teleop/**`) | raw and delayed states (the live view) |
+//!
+//! A person's inputs (`teleop/*/operator`, `[operator] kind = "live"`) come from the emulator's
+//! live view only: no identity may put them into the emulator, and the master takes them from
+//! the emulator alone. The live view itself (a WebSocket server without authentication)
+//! listens on loopback unless `--live` names another address.
 //!
 //! The emulator is the gate: it enforces the table on what enters it, and that is what stops a
 //! client holding a valid certificate of another program (tested). Zenoh checks the identity
@@ -172,118 +177,15 @@ const DECLARATIONS: [&str; 3] = [
     "declare_liveliness_subscriber",
 ];
 
+/// Rules, subjects and policies of one node's access control.
+type Acl = (Vec<Value>, Vec<Value>, Vec<Value>);
+
 /// The access-control configuration of `who`'s own Zenoh node (`default_permission = deny`).
 pub fn acl(who: Identity) -> Value {
-    let all = vec!["teleop/**".to_string()];
     let (rules, subjects, policies) = match who {
-        Identity::ChannelEmulator => {
-            let mut rules = vec![rule("declarations-out", "egress", &DECLARATIONS, &all)];
-            let mut policies = Vec::new();
-            for arm in [common::Side::Master, common::Side::Slave] {
-                let (me, other) = (arm.name(), arm.other().name());
-                let put = format!("{me}-puts-its-state");
-                let sub = format!("{me}-subscribes");
-                let tok = format!("{me}-is-alive");
-                let out = format!("to-{me}");
-                rules.push(rule(
-                    &put,
-                    "ingress",
-                    &["put"],
-                    &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
-                ));
-                rules.push(rule(
-                    &sub,
-                    "ingress",
-                    &["declare_subscriber"],
-                    &keys(&["start", &format!("{other}/state/delayed")]),
-                ));
-                rules.push(rule(
-                    &tok,
-                    "ingress",
-                    &["liveliness_token"],
-                    &keys(&[&format!("alive/{me}")]),
-                ));
-                rules.push(rule(
-                    &out,
-                    "egress",
-                    &["put"],
-                    &keys(&["start", &format!("{other}/state/delayed")]),
-                ));
-                policies.push(json!({
-                    "subjects": [me],
-                    "rules": [put, sub, tok, out, "declarations-out"],
-                }));
-            }
-            let watched = keys(&["*/state", "*/state/delayed"]);
-            rules.push(rule(
-                "observer-subscribes",
-                "ingress",
-                &["declare_subscriber"],
-                &watched,
-            ));
-            rules.push(rule("to-observer", "egress", &["put"], &watched));
-            policies.push(json!({
-                "subjects": ["observer"],
-                "rules": ["observer-subscribes", "to-observer", "declarations-out"],
-            }));
-            let subjects = vec![
-                subject(Identity::Master),
-                subject(Identity::Slave),
-                subject(Identity::Observer),
-            ];
-            (rules, subjects, policies)
-        }
-        Identity::Master | Identity::Slave => {
-            let side = who.side().expect("an arm");
-            let (me, other) = (side.name(), side.other().name());
-            let inputs = keys(&["start", &format!("{other}/state/delayed")]);
-            let rules = vec![
-                rule("from-emulator", "ingress", &["put"], &inputs),
-                rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
-                rule(
-                    "to-emulator",
-                    "egress",
-                    &["put"],
-                    &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
-                ),
-                rule(
-                    "own-declarations",
-                    "egress",
-                    &["declare_subscriber"],
-                    &inputs,
-                ),
-                rule(
-                    "own-token",
-                    "egress",
-                    &["liveliness_token"],
-                    &keys(&[&format!("alive/{me}")]),
-                ),
-            ];
-            let policies = vec![json!({
-                "subjects": ["channel-emulator"],
-                "rules": ["from-emulator", "emulator-declarations", "to-emulator",
-                          "own-declarations", "own-token"],
-            })];
-            (rules, vec![subject(Identity::ChannelEmulator)], policies)
-        }
-        Identity::Observer => {
-            let watched = keys(&["*/state", "*/state/delayed"]);
-            let rules = vec![
-                rule("from-emulator", "ingress", &["put"], &watched),
-                rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
-                rule(
-                    "own-declarations",
-                    "egress",
-                    &["declare_subscriber"],
-                    &watched,
-                ),
-            ];
-            let policies = vec![json!({
-                "subjects": ["channel-emulator"],
-                "rules": ["from-emulator", "emulator-declarations", "own-declarations"],
-            })];
-            (rules, vec![subject(Identity::ChannelEmulator)], policies)
-        }
+        Identity::ChannelEmulator => emulator_acl(),
+        Identity::Master | Identity::Slave => arm_acl(who),
+        Identity::Observer => observer_acl(),
     };
     json!({
         "enabled": true,
@@ -292,6 +194,143 @@ pub fn acl(who: Identity) -> Value {
         "subjects": subjects,
         "policies": policies,
     })
+}
+
+/// The emulator's: what each identity may put into it and be sent.
+fn emulator_acl() -> Acl {
+    let all = vec!["teleop/**".to_string()];
+    let mut rules = vec![rule("declarations-out", "egress", &DECLARATIONS, &all)];
+    let mut policies = Vec::new();
+    for arm in [common::Side::Master, common::Side::Slave] {
+        let (me, other) = (arm.name(), arm.other().name());
+        let put = format!("{me}-puts-its-state");
+        let sub = format!("{me}-subscribes");
+        let tok = format!("{me}-is-alive");
+        let out = format!("to-{me}");
+        rules.push(rule(
+            &put,
+            "ingress",
+            &["put"],
+            &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
+        ));
+        rules.push(rule(
+            &sub,
+            "ingress",
+            &["declare_subscriber"],
+            &keys(&["start", &format!("{other}/state/delayed")]),
+        ));
+        rules.push(rule(
+            &tok,
+            "ingress",
+            &["liveliness_token"],
+            &keys(&[&format!("alive/{me}")]),
+        ));
+        rules.push(rule(
+            &out,
+            "egress",
+            &["put"],
+            &keys(&["start", &format!("{other}/state/delayed")]),
+        ));
+        let mut own = vec![put, sub, tok, out, "declarations-out".to_string()];
+        if arm == common::Side::Master {
+            // A person's inputs, which the emulator's live view publishes (nobody
+            // else may: no ingress rule admits a put on it).
+            rules.push(rule(
+                "operator-to-master",
+                "egress",
+                &["put"],
+                &keys(&["operator"]),
+            ));
+            rules.push(rule(
+                "master-subscribes-operator",
+                "ingress",
+                &["declare_subscriber"],
+                &keys(&["operator"]),
+            ));
+            own.push("operator-to-master".into());
+            own.push("master-subscribes-operator".into());
+        }
+        policies.push(json!({
+            "subjects": [me],
+            "rules": own,
+        }));
+    }
+    let watched = keys(&["*/state", "*/state/delayed"]);
+    // The observer may subscribe to anything (`teleop/**`, what a viewer asks for);
+    // what it receives is still only the states (`to-observer`).
+    rules.push(rule(
+        "observer-subscribes",
+        "ingress",
+        &["declare_subscriber"],
+        &all,
+    ));
+    rules.push(rule("to-observer", "egress", &["put"], &watched));
+    policies.push(json!({
+        "subjects": ["observer"],
+        "rules": ["observer-subscribes", "to-observer", "declarations-out"],
+    }));
+    let subjects = vec![
+        subject(Identity::Master),
+        subject(Identity::Slave),
+        subject(Identity::Observer),
+    ];
+    (rules, subjects, policies)
+}
+
+/// An arm's: its input from the emulator only, its own state out.
+fn arm_acl(who: Identity) -> Acl {
+    let all = vec!["teleop/**".to_string()];
+    let side = who.side().expect("an arm");
+    let (me, other) = (side.name(), side.other().name());
+    let mut inputs = keys(&["start", &format!("{other}/state/delayed")]);
+    if side == common::Side::Master {
+        // A person's inputs (`[operator] kind = "live"`), from the emulator's live view.
+        inputs.extend(keys(&["operator"]));
+    }
+    let rules = vec![
+        rule("from-emulator", "ingress", &["put"], &inputs),
+        rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
+        rule(
+            "to-emulator",
+            "egress",
+            &["put"],
+            &keys(&[&format!("{me}/state"), &format!("{me}/telemetry")]),
+        ),
+        rule(
+            "own-declarations",
+            "egress",
+            &["declare_subscriber"],
+            &inputs,
+        ),
+        rule(
+            "own-token",
+            "egress",
+            &["liveliness_token"],
+            &keys(&[&format!("alive/{me}")]),
+        ),
+    ];
+    let policies = vec![json!({
+        "subjects": ["channel-emulator"],
+        "rules": ["from-emulator", "emulator-declarations", "to-emulator",
+                  "own-declarations", "own-token"],
+    })];
+    (rules, vec![subject(Identity::ChannelEmulator)], policies)
+}
+
+/// The observer's: the states in, its subscriptions out.
+fn observer_acl() -> Acl {
+    let all = vec!["teleop/**".to_string()];
+    let watched = keys(&["*/state", "*/state/delayed"]);
+    let rules = vec![
+        rule("from-emulator", "ingress", &["put"], &watched),
+        rule("emulator-declarations", "ingress", &DECLARATIONS, &all),
+        rule("own-declarations", "egress", &["declare_subscriber"], &all),
+    ];
+    let policies = vec![json!({
+        "subjects": ["channel-emulator"],
+        "rules": ["from-emulator", "emulator-declarations", "own-declarations"],
+    })];
+    (rules, vec![subject(Identity::ChannelEmulator)], policies)
 }
 
 #[cfg(test)]

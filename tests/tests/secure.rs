@@ -289,3 +289,141 @@ fn certs_refuses_to_overwrite_and_run_refuses_a_folder_without_certificates() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// In secure mode a person's inputs come from the emulator's live view only: valid
+/// certificates of the other programs cannot put them, and the observer may subscribe to
+/// `teleop/**` and receives the states it may see, nothing else.
+#[test]
+fn only_the_live_view_may_move_the_operators_hand_and_the_observer_sees_the_states() {
+    use net::wire::{OperatorInput, OperatorMsg};
+    let _rt = realtime_guard();
+    let dir = scratch("secure-operator");
+    let ours = scratch("secure-operator-certs");
+    certs(&ours);
+    let port = net::session::free_loopback_port(true).unwrap();
+    let ws_port = net::session::free_loopback_port(false).unwrap();
+    let (endpoint, ws) = (
+        format!("quic/127.0.0.1:{port}"),
+        format!("127.0.0.1:{ws_port}"),
+    );
+    let session = format!("secop{}", std::process::id());
+    let live =
+        "operator={kind=\"live\", start_m=[0.55, 0.45], stiffness_n_m=200.0, damping_n_s_m=40.0}";
+    let child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args([
+            "run",
+            "--no-plots",
+            "--set",
+            "run.duration_s=7.0",
+            "--set",
+            live,
+        ])
+        .args([
+            "--session",
+            &session,
+            "--port",
+            &port.to_string(),
+            "--live",
+            &ws,
+        ])
+        .args([
+            "--tls",
+            ours.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut client = telemetry::client::LiveClient::connect(&ws, Duration::from_secs(20)).unwrap();
+    client
+        .send_op(&serde_json::json!({"op": "advertise", "channels": [
+            {"id": 1, "topic": "/operator/target", "encoding": "json", "schemaName": "operator/Target"}]}))
+        .unwrap();
+    let ca = ours.join("ca.pem");
+    let files = |who: &str| {
+        (
+            ours.join(format!("{who}.pem")),
+            ours.join(format!("{who}.key")),
+        )
+    };
+    let mut peers = Vec::new();
+    for who in ["master", "slave", "observer"] {
+        let (cert, key) = files(who);
+        let z = zenoh::open(intruder_config(
+            "client",
+            &endpoint,
+            &ca,
+            Some((&cert, &key)),
+        ))
+        .wait()
+        .unwrap_or_else(|e| panic!("{who}: {e}"));
+        peers.push((who, z));
+    }
+    // A watcher of its own (a session's own puts reach its own subscribers without any ACL).
+    let (cert, key) = files("observer");
+    let watcher = zenoh::open(intruder_config(
+        "client",
+        &endpoint,
+        &ca,
+        Some((&cert, &key)),
+    ))
+    .wait()
+    .unwrap();
+    let seen: Arc<Mutex<Vec<String>>> = Arc::default();
+    let _watch = {
+        let seen = seen.clone();
+        watcher
+            .declare_subscriber("teleop/**")
+            .callback(move |s| seen.lock().unwrap().push(s.key_expr().to_string()))
+            .wait()
+            .unwrap()
+    };
+    std::thread::sleep(Duration::from_millis(2500));
+    let key = format!("teleop/{session}/operator");
+    for (i, (_, z)) in peers.iter().enumerate() {
+        for k in 0..50 {
+            let msg = OperatorMsg {
+                session: session.clone(),
+                seq: k,
+                send_unix_ns: 0,
+                input: OperatorInput::Target([0.3 + 0.1 * i as f64, 0.3]),
+            };
+            z.put(&key, encode(&msg)).wait().unwrap();
+        }
+    }
+    let mut frame = vec![0x01];
+    frame.extend_from_slice(&1u32.to_le_bytes());
+    frame.extend_from_slice(br#"{"x_m": 0.62, "y_m": 0.38}"#);
+    client.send_binary(frame).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let hand = json(&dir.join("master.json"))["hand"].clone();
+    assert_eq!(
+        num(&hand, "received"),
+        1.0,
+        "inputs from other identities got in: {hand}"
+    );
+    let targets = tests::csv_numbers(&dir.join("operator.csv")).1;
+    assert_eq!(targets.len(), 1);
+    assert_eq!((targets[0][2], targets[0][3]), (0.62, 0.38));
+    let seen = seen.lock().unwrap();
+    let states = seen
+        .iter()
+        .filter(|k| k.ends_with("/state") || k.ends_with("/state/delayed"))
+        .count();
+    assert!(states > 1000, "the observer received {states} states");
+    assert_eq!(
+        states,
+        seen.len(),
+        "the observer received more than the states: {:?}",
+        seen.iter().find(|k| !k.contains("/state"))
+    );
+    tests::assert_run_matches_offline(&json(&dir.join("summary.json")));
+}

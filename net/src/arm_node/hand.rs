@@ -109,8 +109,12 @@ impl LiveHand {
         };
         for (input, sent_ns) in arrived {
             self.shaper.input(input.hand(), t_s);
-            self.latency_us
-                .record_us(now_unix_ns.saturating_sub(sent_ns) as f64 * 1e-3);
+            // A source that does not stamp its inputs (0) or stamps them from a clock ahead
+            // of ours says nothing about the latency.
+            if sent_ns > 0 && sent_ns <= now_unix_ns {
+                self.latency_us
+                    .record_us((now_unix_ns - sent_ns) as f64 * 1e-3);
+            }
         }
         let target = self.shaper.tick(t_s, dt_s);
         if target != self.last {

@@ -392,7 +392,7 @@ fn figures(
                 &format!(
                     "{task}: RMS tracking error (mm), median over seeds; x = unstable on some seed"
                 ),
-                                1e3,
+                1e3,
                 &|r| r.rms_tracking_m,
             ),
         )?;
@@ -408,7 +408,7 @@ fn figures(
                 "contact",
                 name,
                 "contact: displayed stiffness (N/m; the wall is 10000), median over seeds",
-                                1.0,
+                1.0,
                 &|r| r.displayed_stiffness_n_m,
             ),
         )?;

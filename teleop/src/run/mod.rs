@@ -123,8 +123,6 @@ pub fn run(args: RunArgs) -> Result<()> {
             Some("--clock lockstep: a person does not wait for virtual time (replay the session's scenario.toml in lockstep)")
         } else if args.pairs > 1 {
             Some("--pairs: one person drives one master")
-        } else if args.tls.is_some() {
-            Some("--tls: the secure mode has no identity for operator input yet")
         } else {
             None
         };
