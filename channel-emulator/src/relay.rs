@@ -267,6 +267,15 @@ impl Relay {
         self.queue(&msg, from, copies, arrival_unix_ns)
     }
 
+    /// End the run at tick `last_tick` (a live session ended early): samples decided from now
+    /// on count as in flight if due after it, and are not relayed.
+    pub fn end_at(&mut self, last_tick: u64) {
+        if last_tick < self.sc.steps {
+            self.sc.steps = last_tick;
+            self.sc.duration_s = self.sc.t_s(last_tick);
+        }
+    }
+
     /// The checks on arrival: a sample decoded, of a known stream, of this session, at its
     /// tick's time, sent no later than allowed, and not seen before; `Err` is the reason to
     /// count it under.

@@ -142,6 +142,7 @@ pub struct Started {
     _sub: zenoh::pubsub::Subscriber<()>,
     _token: zenoh::liveliness::LivelinessToken,
     _declared: Declared,
+    _end: Option<zenoh::pubsub::Subscriber<()>>,
 }
 
 type Declared = Arc<Mutex<HashMap<String, Option<zenoh::key_expr::KeyExpr<'static>>>>>;
@@ -204,6 +205,10 @@ fn start(cx: &Served, rec: &Recording) -> Result<(Started, ArmPresence)> {
         log,
     )));
     let (sub, declared) = subscribe_streams(cx, &keys, &shared)?;
+    let end = match sc.hand {
+        common::hand::Hand::Live(_) => Some(watch_end(cx, &keys, &shared)?),
+        _ => None,
+    };
     // Both arms' telemetry (logged rows, log lines, end markers) to the recorder.
     let telemetry_in = rec
         .tx
@@ -234,8 +239,32 @@ fn start(cx: &Served, rec: &Recording) -> Result<(Started, ArmPresence)> {
         _sub: sub,
         _token: token,
         _declared: declared,
+        _end: end,
     };
     Ok((started, presence))
+}
+
+/// A live session's early end (`q` at the keyboard): the relay's run ends at the announced
+/// tick (what is decided from then on is judged against the shortened run).
+fn watch_end(
+    cx: &Served,
+    keys: &Keys,
+    shared: &Arc<Shared>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    let (shared, ours) = (shared.clone(), cx.name.to_string());
+    cx.zenoh
+        .declare_subscriber(keys.end())
+        .callback(move |sample| {
+            if let Ok(m) = net::wire::decode::<net::wire::EndMsg>(&sample.payload().to_bytes()) {
+                if m.session == ours {
+                    if let Ok(mut relay) = shared.relay.lock() {
+                        relay.end_at(m.last_tick);
+                    }
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.end()))
 }
 
 /// Every stream's raw state (the arms' `master` and `slave`, and a load test's many) into the

@@ -301,6 +301,16 @@ impl ArmLoop {
         }
     }
 
+    /// End the run at tick `last` instead (a live session ended early): that tick only logs.
+    pub fn end_at(&mut self, last: u64) {
+        self.steps = self.steps.min(last);
+    }
+
+    /// The last tick of the run.
+    pub fn last_tick(&self) -> u64 {
+        self.steps
+    }
+
     /// Which side.
     pub fn side(&self) -> Side {
         self.side

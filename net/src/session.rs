@@ -236,6 +236,10 @@ impl Keys {
     pub fn operator(&self) -> String {
         format!("{}/operator", self.root)
     }
+    /// Where a live session's early end is announced (`q` at the keyboard).
+    pub fn end(&self) -> String {
+        format!("{}/end", self.root)
+    }
     /// Where `side` publishes its telemetry (logged rows and log lines).
     pub fn telemetry(&self, side: common::Side) -> String {
         format!("{}/{}/telemetry", self.root, side.name())

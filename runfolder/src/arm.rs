@@ -156,6 +156,9 @@ pub struct ArmReport {
     /// A person's hand (the master of `[operator] kind = "live"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hand: Option<HandReport>,
+    /// The live session was ended early (`q`): its last tick.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_early_at_tick: Option<u64>,
 }
 
 /// `hand` of `master.json`: what a person's inputs did.

@@ -285,3 +285,107 @@ fn a_websocket_client_drives_the_master_through_the_live_view() {
         );
     }
 }
+
+#[test]
+fn the_keyboard_moves_the_target_and_q_ends_the_session_with_a_complete_folder() {
+    use std::io::Write;
+    let _rt = realtime_guard();
+    let dir = scratch("op-keys");
+    // A pseudo-terminal for teleop (`script`, util-linux); after it, the terminal's settings,
+    // to show they were given back.
+    let cmd = format!(
+        "{} run --operator keyboard --no-plots --set run.duration_s=12.0 --out {}; stty -a",
+        teleop_bin().display(),
+        dir.display()
+    );
+    let mut child = Command::new("script")
+        .args(["-qfec", &cmd, "/dev/null"])
+        .current_dir(workspace())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("running script (util-linux)");
+    let mut keys = child.stdin.take().unwrap();
+    let mut press = |k: &[u8], wait_ms: u64| {
+        keys.write_all(k).unwrap();
+        keys.flush().unwrap();
+        std::thread::sleep(Duration::from_millis(wait_ms));
+    };
+    std::thread::sleep(Duration::from_millis(3000));
+    for _ in 0..3 {
+        press(b"\x1b[A", 100);
+    }
+    for _ in 0..2 {
+        press(b"\x1b[C", 100);
+    }
+    press(b"x", 1000); // not a key the keyboard uses
+    press(b" ", 1000);
+    press(b"q", 100);
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    // The terminal was given back: canonical mode and echo again.
+    assert!(
+        text.contains(" icanon") && text.contains(" echo "),
+        "{text}"
+    );
+    assert!(!text.contains("-icanon"), "{text}");
+
+    // Each arrow moved the target one documented step (10 mm), space re-centred it.
+    let targets = tests::csv_numbers(&dir.join("operator.csv")).1;
+    let xy: Vec<(f64, f64)> = targets.iter().map(|r| (r[2], r[3])).collect();
+    let expected = [
+        (0.55, 0.46),
+        (0.55, 0.47),
+        (0.55, 0.48),
+        (0.56, 0.48),
+        (0.57, 0.48),
+        (0.55, 0.45),
+    ];
+    assert_eq!(xy.len(), expected.len(), "{xy:?}");
+    for (got, want) in xy.iter().zip(expected) {
+        assert!(
+            (got.0 - want.0).abs() < 1e-12 && (got.1 - want.1).abs() < 1e-12,
+            "{xy:?}"
+        );
+    }
+    // q ended the session early, every program at the same tick, with a complete folder that
+    // its recorded scenario replays.
+    let last = json(&dir.join("master.json"))["ended_early_at_tick"]
+        .as_u64()
+        .expect("ended early");
+    assert!(last < 12_000, "{last}");
+    assert_eq!(
+        json(&dir.join("slave.json"))["ended_early_at_tick"].as_u64(),
+        Some(last)
+    );
+    let summary = json(&dir.join("summary.json"));
+    assert_eq!(summary["completed"], true, "{summary}");
+    let sim = dir.join("replay-sim");
+    assert_success(&teleop(&[
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--scenario",
+        dir.join("scenario.toml").to_str().unwrap(),
+        "--out",
+        sim.to_str().unwrap(),
+    ]));
+    assert_eq!(
+        tests::csv_row_count(&sim.join("trajectory.csv")),
+        tests::csv_row_count(&dir.join("trajectory.csv"))
+    );
+    if summary["offline_comparison"]["late_samples"].as_u64() == Some(0) {
+        assert_eq!(
+            std::fs::read(dir.join("trajectory.csv")).unwrap(),
+            std::fs::read(sim.join("trajectory.csv")).unwrap(),
+            "the keyboard session is not its replay"
+        );
+        assert_eq!(
+            summary["offline_comparison"]["channel_identical"], true,
+            "{summary}"
+        );
+    }
+}

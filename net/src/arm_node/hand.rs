@@ -143,3 +143,57 @@ impl LiveHand {
         })
     }
 }
+
+/// Watch for a live session's early end (`q` at the keyboard): the announced last tick into
+/// `end` (the earliest, if several come).
+pub fn watch_end(
+    z: &zenoh::Session,
+    keys: &Keys,
+    session: &str,
+    end: Arc<std::sync::atomic::AtomicU64>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    let ours = session.to_string();
+    z.declare_subscriber(keys.end())
+        .callback(move |sample| {
+            if let Ok(m) = decode::<crate::wire::EndMsg>(&sample.payload().to_bytes()) {
+                if m.session == ours {
+                    end.fetch_min(m.last_tick, std::sync::atomic::Ordering::AcqRel);
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.end()))
+}
+
+/// What a side of a live session needs (nothing otherwise): the master its hand, both the
+/// session's announced end (`u64::MAX` until then) and the subscription that watches for it.
+#[allow(clippy::type_complexity)]
+pub fn for_side(
+    z: &zenoh::Session,
+    keys: &Keys,
+    args: &crate::node::NodeArgs,
+    sc: &common::scenario::Scenario,
+    side: common::Side,
+    lockstep: bool,
+) -> Result<(
+    Option<LiveHand>,
+    Arc<std::sync::atomic::AtomicU64>,
+    Option<zenoh::pubsub::Subscriber<()>>,
+)> {
+    let end = Arc::new(std::sync::atomic::AtomicU64::new(u64::MAX));
+    let common::hand::Hand::Live(config) = sc.hand else {
+        return Ok((None, end, None));
+    };
+    if lockstep {
+        return Err(runfolder::exit::BadInput(
+            "operator.kind = \"live\" needs the real clock: a person does not wait for a lockstep grant (replay the session's scenario.toml in lockstep)".into(),
+        )
+        .into());
+    }
+    let hand = match side {
+        common::Side::Master => Some(LiveHand::start(z, keys, &args.session, config, &args.out)?),
+        common::Side::Slave => None,
+    };
+    let watch = watch_end(z, keys, &args.session, end.clone())?;
+    Ok((hand, end, Some(watch)))
+}

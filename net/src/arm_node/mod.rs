@@ -70,6 +70,9 @@ struct ArmNode<'a> {
     epoch: u64,
     /// A person's hand (the master of `[operator] kind = "live"`).
     hand: Option<hand::LiveHand>,
+    /// A live session's early end: its last tick (`u64::MAX` until announced).
+    end: Arc<std::sync::atomic::AtomicU64>,
+    _end_subscription: Option<zenoh::pubsub::Subscriber<()>>,
     // Held until the end: the subscription to the delayed input and the liveliness token.
     subscription: zenoh::pubsub::Subscriber<()>,
     token: zenoh::liveliness::LivelinessToken,
@@ -143,24 +146,8 @@ impl<'a> ArmNode<'a> {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.delayed(remote)))?
         };
-        let hand = match (&sc.hand, side) {
-            (common::hand::Hand::Live(config), Side::Master) => {
-                if lockstep.is_some() {
-                    return Err(runfolder::exit::BadInput(
-                        "operator.kind = \"live\" needs the real clock: a person does not wait for a lockstep grant (replay the session's scenario.toml in lockstep)".into(),
-                    )
-                    .into());
-                }
-                Some(hand::LiveHand::start(
-                    &session,
-                    &keys,
-                    &args.session,
-                    *config,
-                    &args.out,
-                )?)
-            }
-            _ => None,
-        };
+        let (hand, end, end_subscription) =
+            hand::for_side(&session, &keys, args, sc, side, lockstep.is_some())?;
         let receipts = start::Receipts::watch(&session, &keys, &args.session)?;
         let (epoch, token) = start::arm_wait_for_start(
             &session,
@@ -201,6 +188,8 @@ impl<'a> ArmNode<'a> {
             token,
             loaded,
             hand,
+            end,
+            _end_subscription: end_subscription,
         })
     }
 
@@ -234,8 +223,19 @@ impl<'a> ArmNode<'a> {
             clock.sleep_until(deadline);
             let lateness_ns = clock.now_unix_ns().saturating_sub(deadline);
             loop_started_ns.get_or_insert_with(|| clock.elapsed_ns());
+            let end = self.end.load(std::sync::atomic::Ordering::Acquire);
+            if end < i {
+                ran.reason = Some(format!(
+                    "the session's end at tick {end} arrived at tick {i}, too late"
+                ));
+                break;
+            }
+            ran.arm.end_at(end);
             if let Err(why) = self.tick(i, lateness_ns, &mut ran) {
                 ran.reason = Some(why);
+                break;
+            }
+            if i >= ran.arm.last_tick() {
                 break;
             }
         }
@@ -336,7 +336,7 @@ impl ArmNode<'_> {
         };
         if !sender.flush(flush) {
             tracing::warn!("{side}: the sender had not handed everything over after {flush:?}");
-        } else if reason.is_none() && !receipts.wait_for(side, sc.steps, SENDER_FLUSH) {
+        } else if reason.is_none() && !receipts.wait_for(side, arm.last_tick(), SENDER_FLUSH) {
             // A put returns once Zenoh has queued it; the emulator's receipt says it arrived.
             tracing::warn!(
                 "{side}: no receipt for the last state from the channel emulator within {SENDER_FLUSH:?}"
@@ -367,6 +367,7 @@ impl ArmNode<'_> {
             contact: arm.contact(),
             port: arm.energy().into(),
             hand: hand.map(|h| h.finish()).transpose()?,
+            ended_early_at_tick: (arm.last_tick() < sc.steps).then(|| arm.last_tick()),
         };
         rows.finish()?;
         runfolder::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;

@@ -467,6 +467,21 @@ impl WireMessage for OperatorMsg {
     }
 }
 
+/// A live session ends early: every program's last tick is `last_tick` (a person pressed
+/// `q`). Sent far enough ahead (more than the round trip) that every sample decided before it
+/// is known is due by then, so the shortened run is still its offline twin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EndMsg {
+    /// The session.
+    pub session: String,
+    /// The last tick of the run.
+    pub last_tick: u64,
+}
+
+impl WireMessage for EndMsg {
+    const KIND: u8 = 8;
+}
+
 /// Frame `body` as a message of `kind`: header, body, checksum. [`encode`] uses it; tests use
 /// it to build frames whose checksum is right but whose body is not.
 pub fn seal(kind: u8, body: &[u8]) -> Vec<u8> {

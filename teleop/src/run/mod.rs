@@ -12,6 +12,7 @@
 mod collect;
 mod compare;
 mod healthcheck;
+mod keyboard;
 pub mod pairs;
 mod replay;
 mod summary;
@@ -84,7 +85,25 @@ pub struct RunArgs {
     /// How the run's own messages are encoded in `run.mcap` and the live view.
     #[arg(long, value_enum, default_value_t = runfolder::McapEncoding::Protobuf)]
     pub mcap_encoding: runfolder::McapEncoding,
+    /// A person drives the master: `live` (from the live view's panels, `--live`) or
+    /// `keyboard` (this terminal: arrows, space, q). A scenario whose operator is not
+    /// `kind = "live"` gets the default live hand (target at [0.55, 0.45] m, 200 N/m, 40 N s/m).
+    #[arg(long, value_enum)]
+    pub operator: Option<OperatorSource>,
 }
+
+/// `--operator` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OperatorSource {
+    /// The live view's panels (and any other publisher of the operator topic).
+    Live,
+    /// This terminal's keys.
+    Keyboard,
+}
+
+/// The live hand `--operator` gives a scenario whose operator is a model.
+const DEFAULT_LIVE_HAND: &str =
+    "operator={kind=\"live\", start_m=[0.55, 0.45], stiffness_n_m=200.0, damping_n_s_m=40.0}";
 
 impl RunArgs {
     /// The launch these flags ask for, of `sc` under `session` (without the live view).
@@ -103,7 +122,12 @@ impl RunArgs {
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
-    let loaded = args.scenario.load()?;
+    let mut loaded = args.scenario.load()?;
+    if args.operator.is_some() && loaded.scenario.hand == common::hand::Hand::Model {
+        let mut with_hand = args.scenario.clone();
+        with_hand.set.push(DEFAULT_LIVE_HAND.into());
+        loaded = with_hand.load()?;
+    }
     let sc = &loaded.scenario;
     let session = args.session.clone().unwrap_or_else(fresh_session);
     let dir = args
@@ -157,8 +181,10 @@ pub fn run(args: RunArgs) -> Result<()> {
         telemetry::live::check_addr(addr).map_err(|e| runfolder::exit::BadInput(e.to_string()))?;
         println!("  live view: open a Foxglove WebSocket connection to ws://{addr}");
     }
+    let keyboard = keyboard_setup(&args, sc)?;
     let launch = Launch {
         live: args.live.clone(),
+        keyboard,
         ..args.launch(sc, session)
     };
     let summary = run_to_dir(&loaded, &dir, &launch)?;
@@ -168,6 +194,45 @@ pub fn run(args: RunArgs) -> Result<()> {
     }
     println!("  wrote {}", dir.display());
     Ok(())
+}
+
+/// `--operator keyboard`: this terminal drives the hand (a terminal, the plain mode).
+fn keyboard_setup(
+    args: &RunArgs,
+    sc: &common::scenario::Scenario,
+) -> Result<Option<keyboard::KeyboardSetup>> {
+    use std::io::IsTerminal;
+    if args.operator != Some(OperatorSource::Keyboard) {
+        return Ok(None);
+    }
+    let common::hand::Hand::Live(hand) = sc.hand else {
+        return Err(runfolder::exit::BadInput(
+            "--operator keyboard: the scenario's operator is not live".into(),
+        )
+        .into());
+    };
+    if !std::io::stdin().is_terminal() {
+        return Err(runfolder::exit::BadInput(
+            "--operator keyboard: standard input is not a terminal".into(),
+        )
+        .into());
+    }
+    if args.tls.is_some() {
+        return Err(runfolder::exit::BadInput(
+            "--operator keyboard with --tls: in the secure mode only the live view may publish a person's inputs".into(),
+        )
+        .into());
+    }
+    println!(
+        "  keyboard: arrows move the target {} mm a press, space re-centres, q ends the session",
+        hand.step_m * 1e3
+    );
+    Ok(Some(keyboard::KeyboardSetup {
+        hand,
+        round_trip_s: sc.round_trip_bound_s(),
+        dt_s: sc.dt_s,
+        steps: sc.steps,
+    }))
 }
 
 pub(crate) fn print_run_summary(s: &RunSummary) {

@@ -48,6 +48,11 @@ pub fn recorded(dir: &Path, live: &LoadedScenario) -> Result<LoadedScenario> {
         damping_n_s_m,
         targets,
     };
+    // Ended early (`q`): the replay ends at the same tick.
+    let master: runfolder::arm::ArmReport = runfolder::files::read_json(&dir.join("master.json"))?;
+    if let Some(last) = master.ended_early_at_tick {
+        raw.run.duration_s = live.scenario.t_s(last);
+    }
     let scenario = Scenario::from_raw(raw).context("the recorded session")?;
     runfolder::files::write_atomic(
         &dir.join("scenario.live.toml"),

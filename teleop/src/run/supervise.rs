@@ -72,6 +72,8 @@ pub struct Launch {
     /// How long the survivors get to notice a dead program before they are stopped too, s:
     /// the samples it sent last are still in flight for up to the delay bound.
     pub grace_s: f64,
+    /// This terminal drives the master's hand (`--operator keyboard`).
+    pub keyboard: Option<super::keyboard::KeyboardSetup>,
 }
 
 impl Launch {
@@ -89,6 +91,7 @@ impl Launch {
             live: None,
             mcap_encoding: runfolder::McapEncoding::Protobuf,
             grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
+            keyboard: None,
         }
     }
 }
@@ -187,6 +190,17 @@ pub fn run_pairs_children(
         &pairs[0].0,
         launch.duration_s,
     );
+    // Held until the run is over; dropping it gives the terminal back.
+    let _keyboard = match &launch.keyboard {
+        Some(k) => match super::keyboard::Keyboard::start(&endpoint, &pairs[0].0, k.clone()) {
+            Ok(k) => Some(k),
+            Err(e) => {
+                terminate(&mut children);
+                return Err(e);
+            }
+        },
+        None => None,
+    };
     supervise(children, launch, stop, progress.as_ref(), pairs.len())
 }
 
