@@ -29,6 +29,8 @@ pub enum Item {
     Channel(ChannelRecord, Option<u64>),
     /// An arm's end marker: the rows it sent.
     End(Side, u64),
+    /// The master's hand target: simulation time, tick, target, wall-clock time.
+    Target(f64, u64, [f64; 2], Option<u64>),
 }
 
 /// The handle the relay's threads use.
@@ -106,6 +108,11 @@ impl TelemetryIn {
                         seen[side as usize].store(true, Ordering::Release);
                         Item::End(side, rows)
                     }
+                    TelemetryItem::Target {
+                        t_s,
+                        tick,
+                        target_m,
+                    } => Item::Target(t_s, tick, target_m, wall),
                 });
             })
             .wait()
@@ -181,6 +188,9 @@ fn run(mut recorder: Recorder, rx: Receiver<Item>) -> RecordReport {
                 recorder.side_row(side, &row.side_row(), wall)
             }
             Item::Log(t_s, level, name, text, wall) => recorder.log(t_s, level, &name, &text, wall),
+            Item::Target(t_s, tick, target_m, wall) => {
+                recorder.operator_target(t_s, tick, target_m, wall)
+            }
             Item::Channel(r, wall) => recorder.channel(&r, wall),
             Item::End(side, rows) => {
                 report.rows_announced[side as usize] = Some(rows);

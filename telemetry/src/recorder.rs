@@ -83,6 +83,21 @@ pub struct LinkEvent {
     pub link: &'static str,
 }
 
+/// A person's hand target from a tick on, on `/operator` (`[operator] kind = "live"` or
+/// `"recorded"`).
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema, foxglove::Encode)]
+pub struct OperatorTarget {
+    /// Simulation time of the tick it took effect, s.
+    pub t_s: f64,
+    /// That tick.
+    pub tick: u64,
+    /// The target, m.
+    pub target_m: [f64; 2],
+}
+
+/// The topic of a person's hand, present when the run has one.
+pub const OPERATOR_TOPIC: &str = "/operator";
+
 /// Writes a run's messages.
 pub struct Recorder {
     mcap: Option<McapLog>,
@@ -158,6 +173,10 @@ fn schemas(encoding: MessageEncoding) -> BTreeMap<&'static str, (SchemaDef, Stri
             proto(Log::get_schema(), Log::get_message_encoding()),
         ),
         ("/link", ours::<LinkEvent>("teleop.LinkEvent", encoding)),
+        (
+            OPERATOR_TOPIC,
+            ours::<OperatorTarget>("teleop.OperatorTarget", encoding),
+        ),
     ])
 }
 
@@ -175,7 +194,12 @@ impl Recorder {
         };
         let mut topics = BTreeMap::new();
         let defs = schemas(info.encoding);
-        for name in TOPICS {
+        let hand: &[&'static str] = if sc.hand == common::hand::Hand::Model {
+            &[]
+        } else {
+            &[OPERATOR_TOPIC]
+        };
+        for &name in TOPICS.iter().chain(hand) {
             let (schema, encoding) = &defs[name];
             let mcap_id = match &mut mcap {
                 Some(m) => Some(m.channel(name, schema, encoding)?),
@@ -211,7 +235,7 @@ impl Recorder {
                 info.scenario_toml.as_bytes(),
             )?;
         }
-        Ok(Recorder {
+        let mut recorder = Recorder {
             mcap,
             live,
             topics,
@@ -222,7 +246,15 @@ impl Recorder {
             buf: Vec::with_capacity(4096),
             encoding: info.encoding,
             last_scene_ns: None,
-        })
+        };
+        // A recorded session's targets are known from the start (a live one's come as the
+        // master applies them).
+        if let common::hand::Hand::Recorded(events) = &sc.hand {
+            for &(tick, p) in events.iter() {
+                recorder.operator_target(sc.t_s(tick), tick, [p[0], p[1]], None)?;
+            }
+        }
+        Ok(recorder)
     }
 
     /// The live view's address, if there is one.
@@ -231,7 +263,9 @@ impl Recorder {
     }
 
     fn emit(&mut self, topic: &'static str, log_ns: u64, publish_ns: u64) -> Result<(), McapError> {
-        let t = &self.topics[topic];
+        let Some(t) = self.topics.get(topic) else {
+            return Ok(());
+        };
         if let Some(id) = t.mcap {
             if let Some(m) = &mut self.mcap {
                 m.write(id, log_ns, publish_ns, &self.buf)?;
@@ -378,6 +412,22 @@ impl Recorder {
             sim_ns(record.t_send_s),
             publish_ns,
         )
+    }
+
+    /// The hand's target from tick `tick` (at `t_s`) on.
+    pub fn operator_target(
+        &mut self,
+        t_s: f64,
+        tick: u64,
+        target_m: [f64; 2],
+        publish_ns: Option<u64>,
+    ) -> Result<(), McapError> {
+        let msg = OperatorTarget {
+            t_s,
+            tick,
+            target_m,
+        };
+        self.message(OPERATOR_TOPIC, &msg, sim_ns(t_s), publish_ns)
     }
 
     /// A log line of program `name` at simulation time `t_s`.

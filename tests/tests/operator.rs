@@ -173,6 +173,17 @@ fn inputs_drive_the_master_and_the_session_replays_byte_for_byte() {
         read(&lockstep),
         "the lockstep replay is not the offline replay"
     );
+    // The targets are in run.mcap on /operator: the live run's as the master applied them,
+    // the replays' from the session.
+    let applied = tests::csv_row_count(&dir.join("operator.csv"));
+    for d in [&sim, &lockstep] {
+        let m = tests::mcap::McapFile::read(&d.join("run.mcap"));
+        assert_eq!(m.count("/operator"), applied, "{}", d.display());
+    }
+    if num(&master, "telemetry_dropped") == 0.0 {
+        let m = tests::mcap::McapFile::read(&dir.join("run.mcap"));
+        assert_eq!(m.count("/operator"), applied, "the live run's run.mcap");
+    }
     if summary["offline_comparison"]["late_samples"].as_u64() == Some(0) {
         assert_eq!(read(&dir), read(&sim), "the live run is not its replay");
     } else {

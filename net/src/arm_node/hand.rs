@@ -94,7 +94,7 @@ impl LiveHand {
     }
 
     /// Before tick `i` at `t_s` (wall clock `now_unix_ns`): take what arrived, set the tick's
-    /// target on `arm`, record it if it changed.
+    /// target on `arm`, record it if it changed (and return it then).
     pub fn tick(
         &mut self,
         i: u64,
@@ -102,7 +102,7 @@ impl LiveHand {
         dt_s: f64,
         now_unix_ns: u64,
         arm: &mut ArmLoop,
-    ) -> Result<()> {
+    ) -> Result<Option<Vec2>> {
         let arrived: Vec<(OperatorInput, u64)> = match self.pending.lock() {
             Ok(mut p) => p.inputs.drain(..).collect(),
             Err(_) => Vec::new(),
@@ -122,8 +122,9 @@ impl LiveHand {
             self.last = target;
             self.targets += 1;
             writeln!(self.file, "{i},{t_s},{},{}", target[0], target[1])?;
+            return Ok(Some(target));
         }
-        Ok(())
+        Ok(None)
     }
 
     /// The figures for `master.json`, the file flushed.

@@ -267,8 +267,12 @@ impl<'a> ArmNode<'a> {
             .map_err(|e| format!("{side}: {e}"))?;
         let t = ran.arm.t_s(i);
         if let Some(hand) = &mut self.hand {
-            hand.tick(i, t, sc.dt_s, self.clock.now_unix_ns(), &mut ran.arm)
+            let changed = hand
+                .tick(i, t, sc.dt_s, self.clock.now_unix_ns(), &mut ran.arm)
                 .map_err(|e| format!("{side}: operator.csv: {e:#}"))?;
+            if let Some(p) = changed {
+                self.telemetry.target(t, i, [p[0], p[1]]);
+            }
         }
         let held = self.inbox.lock().expect("inbox lock").release(t);
         let out = ran.arm.finish(i, held);

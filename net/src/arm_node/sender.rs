@@ -216,6 +216,18 @@ impl Telemetry {
         self.send(TelemetryItem::Log { t_s, level, text }, self.lockstep);
     }
 
+    /// The master's hand target from tick `tick` on.
+    pub(super) fn target(&mut self, t_s: f64, tick: u64, target_m: [f64; 2]) {
+        self.send(
+            TelemetryItem::Target {
+                t_s,
+                tick,
+                target_m,
+            },
+            self.lockstep,
+        );
+    }
+
     /// The end marker: how many rows the recorder should have.
     pub(super) fn end(&mut self) {
         let rows = self.rows;

@@ -337,6 +337,15 @@ pub enum TelemetryItem {
         /// Rows sent.
         rows: u64,
     },
+    /// The master's hand target from tick `tick` (at `t_s`) on (a person's, `kind = "live"`).
+    Target {
+        /// Simulation time, s.
+        t_s: f64,
+        /// The tick it took effect.
+        tick: u64,
+        /// The target, m.
+        target_m: [f64; 2],
+    },
 }
 
 /// Severity of a log line.
@@ -390,6 +399,12 @@ impl WireMessage for TelemetryMsg {
                 }
             }
             TelemetryItem::End { .. } => {}
+            TelemetryItem::Target { t_s, target_m, .. } => {
+                let ok = |v: f64| v.is_finite() && v.abs() <= 1.0e6;
+                if !(ok(*t_s) && *t_s >= 0.0 && target_m.iter().all(|v| ok(*v))) {
+                    return Err(DecodeError::BadValue("telemetry target"));
+                }
+            }
         }
         Ok(())
     }
