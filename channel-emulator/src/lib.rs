@@ -157,9 +157,7 @@ fn forward_inputs(
                 let msg = net::wire::OperatorMsg {
                     session: name.clone(),
                     seq: seq as u64,
-                    send_unix_ns: std::time::SystemTime::now()
-                        .duration_since(std::time::UNIX_EPOCH)
-                        .map_or(0, |d| d.as_nanos() as u64),
+                    send_unix_ns: net::clock::unix_now_ns(),
                     input: net::wire::OperatorInput::of(input),
                 };
                 if let Err(e) = z.put(&key, net::wire::encode(&msg)).wait() {

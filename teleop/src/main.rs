@@ -9,6 +9,7 @@ mod compare;
 mod contact;
 mod output;
 mod paper;
+mod par;
 mod progress;
 mod report;
 mod run;

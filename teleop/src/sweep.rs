@@ -164,8 +164,7 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
     }
 }
 
-/// Run the whole grid on `threads` threads (a documented library call: `teleop::sweep` is a
-/// binary module, so other programs call `evaluate` per point with their own pool).
+/// Run the whole grid on `threads` threads, in the grid's order.
 pub fn run_grid(
     base: &Scenario,
     kms: &[f64],
@@ -177,28 +176,7 @@ pub fn run_grid(
         .iter()
         .flat_map(|&b| kms.iter().map(move |&k| (k, b)))
         .collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut points: Vec<(usize, Point)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads.max(1))
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(&(k, b)) = jobs.get(i) else { break };
-                        mine.push((i, evaluate(base, k, b, crit)));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a sweep worker panicked"))
-            .collect()
-    });
-    points.sort_by_key(|p| p.0);
-    points.into_iter().map(|p| p.1).collect()
+    crate::par::map(&jobs, threads, |&(k, b)| evaluate(base, k, b, crit))
 }
 
 pub fn run(args: SweepArgs) -> Result<()> {

@@ -66,6 +66,35 @@ pub fn teleop(args: &[&str]) -> Output {
         .expect("running teleop")
 }
 
+/// `teleop sim --delay-model sampled --no-plots` of `scenario` into `out`, which must succeed
+/// (the offline model a distributed run is judged against).
+pub fn sim_sampled(scenario: &Path, out: &Path) {
+    assert_success(&teleop(&[
+        "sim",
+        "--delay-model",
+        "sampled",
+        "--no-plots",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+}
+
+/// A Zenoh peer of this test process that reaches a plain run's emulator on loopback `port`
+/// (to publish into the run, or to watch it).
+pub fn peer_config(port: u16) -> zenoh::Config {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"peer\"").unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
+        .unwrap();
+    config
+}
+
 /// A fresh, empty temporary folder under the target directory, unique per test.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = workspace()

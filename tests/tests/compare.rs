@@ -119,16 +119,7 @@ fn a_cell_of_compare_csv_is_the_same_runs_figures_from_teleop_sim() {
             cell.to_str().unwrap(),
         ]));
         let sim = dir.join(format!("sim-{task}"));
-        assert_success(&teleop(&[
-            "sim",
-            "--delay-model",
-            "sampled",
-            "--no-plots",
-            "--scenario",
-            cell.join("scenario.toml").to_str().unwrap(),
-            "--out",
-            sim.to_str().unwrap(),
-        ]));
+        tests::sim_sampled(&cell.join("scenario.toml"), &sim);
         assert_row_is_the_summary(row, &json(&sim.join("summary.json")));
         // The cell's folder is that run: the same rows, byte for byte.
         assert_eq!(

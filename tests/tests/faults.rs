@@ -163,15 +163,7 @@ fn garbage_on_the_live_topics_changes_nothing() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"peer\"").unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
-        .unwrap();
-    let z = zenoh::open(config).wait().unwrap();
+    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
     // Both arms hold real samples from t = 1.1 s on; inject from then until t = 6 s.
     std::thread::sleep(Duration::from_millis(2500));
     let good = |session: &str, seq: u64, x: f64| StateMsg {

@@ -65,15 +65,7 @@ fn inputs_drive_the_master_and_the_session_replays_byte_for_byte() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"peer\"").unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]"))
-        .unwrap();
-    let z = zenoh::open(config).wait().unwrap();
+    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
     let key = net::session::Keys::new(&session).unwrap().operator();
     let mut seq = 0;
     let mut send = |input: OperatorInput, to: &str| {
@@ -146,16 +138,7 @@ fn inputs_drive_the_master_and_the_session_replays_byte_for_byte() {
     assert!(dir.join("scenario.live.toml").exists());
     let summary = json(&dir.join("summary.json"));
     let sim = dir.join("replay-sim");
-    assert_success(&teleop(&[
-        "sim",
-        "--delay-model",
-        "sampled",
-        "--no-plots",
-        "--scenario",
-        dir.join("scenario.toml").to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]));
+    tests::sim_sampled(&dir.join("scenario.toml"), &sim);
     let lockstep = dir.join("replay-lockstep");
     assert_success(&teleop(&[
         "run",
@@ -277,16 +260,7 @@ fn a_websocket_client_drives_the_master_through_the_live_view() {
         0.62 - last[2]
     );
     let sim = dir.join("replay-sim");
-    assert_success(&teleop(&[
-        "sim",
-        "--delay-model",
-        "sampled",
-        "--no-plots",
-        "--scenario",
-        dir.join("scenario.toml").to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]));
+    tests::sim_sampled(&dir.join("scenario.toml"), &sim);
     let summary = json(&dir.join("summary.json"));
     if summary["offline_comparison"]["late_samples"].as_u64() == Some(0) {
         assert_eq!(
@@ -374,16 +348,7 @@ fn the_keyboard_moves_the_target_and_q_ends_the_session_with_a_complete_folder()
     let summary = json(&dir.join("summary.json"));
     assert_eq!(summary["completed"], true, "{summary}");
     let sim = dir.join("replay-sim");
-    assert_success(&teleop(&[
-        "sim",
-        "--delay-model",
-        "sampled",
-        "--no-plots",
-        "--scenario",
-        dir.join("scenario.toml").to_str().unwrap(),
-        "--out",
-        sim.to_str().unwrap(),
-    ]));
+    tests::sim_sampled(&dir.join("scenario.toml"), &sim);
     assert_eq!(
         tests::csv_row_count(&sim.join("trajectory.csv")),
         tests::csv_row_count(&dir.join("trajectory.csv"))

@@ -97,29 +97,3 @@ fn progress(len: usize) -> ProgressBar {
     );
     bar
 }
-
-/// `f` of every item on `jobs` threads, in the items' order.
-pub fn par_map<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let next = AtomicUsize::new(0);
-    let mut out: Vec<(usize, R)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..jobs.min(items.len()).max(1))
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(item) = items.get(i) else { break };
-                        mine.push((i, f(item)));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("a compare worker panicked"))
-            .collect()
-    });
-    out.sort_by_key(|p| p.0);
-    out.into_iter().map(|p| p.1).collect()
-}

@@ -37,7 +37,7 @@ pub fn gains(axes: &Axes, tune: bool, jobs: usize) -> Result<GainTable> {
             }
         }
     }
-    let rows = super::pool::par_map(&candidates, jobs, |(cell, _)| cell.run());
+    let rows = crate::par::map(&candidates, jobs, |(cell, _)| cell.run());
     let mut best: std::collections::BTreeMap<(String, String), (f64, Gains)> = Default::default();
     for ((cell, g), row) in candidates.iter().zip(rows) {
         let Some(rms) = row.rms_tracking_m.filter(|_| row.stable) else {

@@ -48,28 +48,9 @@ pub fn render(dir: &Path) -> Result<Vec<PathBuf>> {
         .map(|n| n.get())
         .unwrap_or(1)
         .min(figs.len());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut drawn: Vec<(usize, Result<[PathBuf; 2]>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..workers)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut done = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(f) = figs.get(i) else { break done };
-                        done.push((i, write_figure(&plots, f)));
-                    }
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
-            .collect()
-    });
-    drawn.sort_by_key(|(i, _)| *i);
+    let drawn = crate::par::map(&figs, workers, |f| write_figure(&plots, f));
     let mut out = Vec::new();
-    for (_, d) in drawn {
+    for d in drawn {
         out.extend(d?);
     }
     Ok(out)

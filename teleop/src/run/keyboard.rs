@@ -168,12 +168,6 @@ impl Drop for Keyboard {
     }
 }
 
-fn unix_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
-}
-
 fn read_keys(
     z: &zenoh::Session,
     keys: &net::session::Keys,
@@ -217,7 +211,7 @@ fn read_keys(
                     let now_s = if t0 == 0 {
                         0.0
                     } else {
-                        unix_ns().saturating_sub(t0) as f64 * 1e-9
+                        net::clock::unix_now_ns().saturating_sub(t0) as f64 * 1e-9
                     };
                     let last = (((now_s + setup.round_trip_s + 0.5) / setup.dt_s).ceil() as u64)
                         .min(setup.steps);
@@ -240,7 +234,7 @@ fn read_keys(
             let msg = OperatorMsg {
                 session: session.to_string(),
                 seq,
-                send_unix_ns: unix_ns(),
+                send_unix_ns: net::clock::unix_now_ns(),
                 input,
             };
             z.put(keys.operator(), encode(&msg))
