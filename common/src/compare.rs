@@ -71,6 +71,16 @@ impl Gains {
         b_s: 60.0,
     };
 
+    /// The gains a scenario's controllers use.
+    pub fn of(sc: &Scenario) -> Gains {
+        Gains {
+            k_m: sc.master.controller.k,
+            b_m: sc.master.controller.b,
+            k_s: sc.slave.controller.k,
+            b_s: sc.slave.controller.b,
+        }
+    }
+
     /// Springs scaled by `k`, dampers by `b`.
     pub fn scaled(self, k: f64, b: f64) -> Gains {
         Gains {
@@ -202,8 +212,8 @@ impl Link {
         LinkClass::of(self.round_trip_s)
     }
 
-    /// The scenario of a cell: `task_toml` on this link with `law`, `seed` and `gains`, then
-    /// the user's `sets`.
+    /// The scenario of a cell: `task_toml` on this link with `law`, `seed` and `gains`, long
+    /// enough for the link, then the user's `sets`.
     pub fn scenario(
         &self,
         task_toml: &str,
@@ -224,8 +234,19 @@ impl Link {
             format!("channel.seed={seed}"),
         ];
         edits.extend(gains.sets());
-        edits.extend(sets.iter().cloned());
         for e in &edits {
+            apply_override(&mut table, e)?;
+        }
+        // A task lasts at least as long as its link needs for the verdict after the input
+        // (`metrics::motion::min_duration_s`, rounded up to a second): a multi-second link
+        // needs tens of seconds to tell a slow settle from a limit cycle.
+        let provisional = Scenario::from_table(table.clone())?;
+        if let Some(d) = crate::metrics::motion::min_duration_s(&provisional) {
+            if d > provisional.duration_s {
+                apply_override(&mut table, &format!("run.duration_s={:?}", d.ceil()))?;
+            }
+        }
+        for e in sets {
             apply_override(&mut table, e)?;
         }
         Scenario::from_table(table)

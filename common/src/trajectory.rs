@@ -6,7 +6,7 @@ use crate::tick::{LawSignals, SideRow};
 use crate::Vec2;
 
 /// One logged instant of a run. Column contract of `trajectory.csv`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TrajectoryRow {
     /// Time, s.
     pub t_s: f64,

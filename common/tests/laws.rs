@@ -130,8 +130,8 @@ fn without_its_controller_the_observed_energy_goes_negative() {
 }
 
 /// With no delay (and the slave's gravity known) every law tracks: the master and the slave
-/// come together once the operator lets go at 10 s. Measured (sampled model, the paper's arms
-/// and gains): RMS error over the last 5 s paper 1.95 mm, nuno-pd 4.93, wave 0.0003, tdpa 4.75;
+/// come together once the operator lets go at 10 s, and are at rest or settling. Measured over
+/// 20 s (sampled model, the paper's arms and gains; the test runs 30 s): RMS error over the last 5 s paper 1.95 mm, nuno-pd 4.93, wave 0.0003, tdpa 4.75;
 /// final error 0.031, 0.87, 0.0001, 0.57 mm. The bounds, 10 mm and 2 mm, are twice the worst;
 /// a law with a sign wrong or a term missing drifts away or oscillates by far more.
 #[test]
@@ -144,6 +144,8 @@ fn with_no_delay_every_law_tracks() {
                 "delay.master_to_slave={kind=\"constant\", delay_s=0.0}".into(),
                 "delay.slave_to_master={kind=\"constant\", delay_s=0.0}".into(),
                 "slave.controller.gravity=\"known\"".into(),
+                // Three 5 s windows after the input for the motion verdict.
+                "run.duration_s=30.0".into(),
             ],
         )
         .unwrap();
@@ -162,15 +164,18 @@ fn with_no_delay_every_law_tracks() {
         );
         assert!(final_m < 2e-3, "{law}: final error {final_m} m");
         assert!(out.metrics.stability.empirical.stable, "{law}");
+        let motion = out.metrics.stability.motion.expect("a verdict").class;
+        assert!(motion.is_stable(), "{law}: {motion:?}");
     }
 }
 
 /// A long delay with stiff gains: on the ETS-VII preset (3.3-3.7 s each way) with
 /// `k = 200 N/m, b = 40 N s/m` on both sides, the paper's law whirls (measured: peak speed over
-/// the last 5 s 2.56 m/s, above the sweep's 1 m/s bound), while `tdpa` stays bounded (0.46 m/s)
-/// and so does `wave` (0.046 m/s; it does not use `k`: its position term is the drift gain,
-/// which follows the delay). The bound the passive laws are held to is the sweep's, 1 m/s:
-/// twice `tdpa`'s measured peak.
+/// the last 5 s 2.56 m/s, its envelope growing at 0.020 1/s after the input), `wave` settles
+/// (0.046 m/s, decaying at 0.033 1/s; it does not use `k`: its position term is the drift
+/// gain, which follows the delay), and `tdpa` stays below 1 m/s (0.46 m/s) while its observers
+/// see no deficit, but its motion after the input grows (-0.013 1/s over three 15.3 s
+/// windows; still 0.34 m/s at 120 s, with and without the channel's jitter).
 #[test]
 fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do_not() {
     let preset = common::scenario::link_preset("ets-vii").unwrap();
@@ -191,22 +196,31 @@ fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do
             .metrics;
         (
             m.stability.empirical,
+            m.stability
+                .motion
+                .expect("every run has its motion verdict")
+                .class,
             m.passivity.expect("the sampled model observes"),
         )
     };
-    let (paper, _) = run("paper");
+    use common::metrics::motion::MotionClass;
+    let (paper, paper_motion, _) = run("paper");
     println!("paper: {paper:?}");
-    assert!(
-        !paper.stable && paper.peak_speed_last5s_m_s > 1.5,
-        "{paper:?}"
-    );
+    assert!(paper.peak_speed_last5s_m_s > 1.5, "{paper:?}");
+    assert_eq!(paper_motion, MotionClass::Growing);
     for law in ["wave", "tdpa"] {
-        let (e, p) = run(law);
-        println!("{law}: {e:?}");
-        assert!(
-            e.finite && e.stable && e.peak_speed_last5s_m_s < 1.0,
-            "{law}: {e:?}"
-        );
+        let (e, motion, p) = run(law);
+        println!("{law}: {e:?} {motion:?}");
+        assert!(e.finite && e.peak_speed_last5s_m_s < 1.0, "{law}: {e:?}");
+        if law == "wave" {
+            assert_eq!(motion, MotionClass::Settling, "{law}");
+        } else {
+            // FIXME(issue 30, tdpa's energy accounting): the arms' motion grows after the
+            // input while both observers report no deficit, so energy enters where the
+            // observers do not count it. This asserts what happens today; mend the law and
+            // turn it into `Settling`.
+            assert_eq!(motion, MotionClass::Growing, "{law}");
+        }
         // And passive as each law counts it, where its controller worked hardest (tdpa's
         // dissipated 31.6 J at the master, 10.7 J at the slave here).
         let c = &p.channel;

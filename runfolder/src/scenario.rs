@@ -37,6 +37,11 @@ pub struct LoadedScenario {
 impl ScenarioArgs {
     /// Read, override and validate. File and scenario errors are bad input.
     pub fn load(&self) -> Result<LoadedScenario> {
+        self.load_or(PAPER_TOML, "built-in paper")
+    }
+
+    /// As [`ScenarioArgs::load`], with `default` (called `source`) when no file is given.
+    pub fn load_or(&self, default: &str, source: &str) -> Result<LoadedScenario> {
         let (text, source) = match &self.scenario {
             Some(path) => (
                 std::fs::read_to_string(path).map_err(|e| {
@@ -44,7 +49,7 @@ impl ScenarioArgs {
                 })?,
                 path.display().to_string(),
             ),
-            None => (PAPER_TOML.to_string(), "built-in paper".to_string()),
+            None => (default.to_string(), source.to_string()),
         };
         // Files a scenario names (trace files) are relative to it.
         let base = self

@@ -5,7 +5,7 @@
 //! - `presets`: every space-link preset of `scenarios/links/` offline: its delay bounds,
 //!   condition (11) with its gains, and whether the run stays stable, into `REPORT.md`.
 
-use crate::sweep::{self, Criterion};
+use crate::sweep;
 use anyhow::{Context, Result};
 use common::metrics::StabilityCondition;
 use common::sim::{simulate, DelayModel};
@@ -201,7 +201,7 @@ fn presets(dir: Option<&Path>, out: &Path, sweep: bool) -> Result<()> {
     });
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut md = String::from("# Space-link presets\n\n");
-    let _ = writeln!(md, "Written by `teleop channel presets` (teleop {}) from {}, each run offline with the sampled-delay model (the network's). Tm and Ts are the delay profile's range (the jitter comes on top); condition (11) is the paper's sufficient condition with the preset's gains and the channel's delay bounds (profile plus jitter and queueing); `stable` is the sweep's test: the run stays finite and its speed envelope over the last 5 s is below that of the 5 s before, or the arms are at rest (peak speed below 1 mm/s).\n", env!("CARGO_PKG_VERSION"), source);
+    let _ = writeln!(md, "Written by `teleop channel presets` (teleop {}) from {}, each run offline with the sampled-delay model (the network's). Tm and Ts are the delay profile's range (the jitter comes on top); condition (11) is the paper's sufficient condition with the preset's gains and the channel's delay bounds (profile plus jitter and queueing); `stable` is `stability.motion`: after the operator lets go the arms are at rest or settling (their speed envelope, over windows twice the round trip long, decays at ln 2 / 120 s or faster); each run is lengthened to hold three such windows after the input.\n", env!("CARGO_PKG_VERSION"), source);
     let _ = writeln!(md, "The last column is a 6 x 6 sweep of the master gains (Km from 10 to 2000 N/m, Bm from 0.5 to 60 N s/m, the rest as in the preset; `teleop sweep --scenario scenarios/links/<preset>.toml` draws the whole region): how many of the 36 points are stable, and at how many condition (11) holds.\n");
     let _ = writeln!(md, "| preset | Tm (s) | Ts (s) | condition (11): 2 Bm Bs vs Km Ks (Tm_bar² + Ts_bar²) | stable | tracking RMS last 5 s (mm) | samples lost m->s / s->m | sweep of (Km, Bm) |");
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
@@ -215,9 +215,12 @@ fn presets(dir: Option<&Path>, out: &Path, sweep: bool) -> Result<()> {
         let bounds = |d: &common::delay::DelayProfile| {
             format!("{:.2}..{:.2}", d.lower_bound_s(), d.upper_bound_s())
         };
+        // Long enough for the verdict's windows after the input (a long link needs more).
+        let sc = &sweep::long_enough(sc)?;
         let (stable, rms, lost) = match simulate(sc, DelayModel::Sampled) {
             Ok(o) => {
-                let (_, _, stable) = Criterion::DEFAULT.judge(&o.rows, sc.duration_s);
+                let motion = o.metrics.stability.motion.as_ref();
+                let stable = motion.is_some_and(|m| m.class.is_stable());
                 let lost = |d: &str| {
                     o.channel
                         .iter()
@@ -227,7 +230,11 @@ fn presets(dir: Option<&Path>, out: &Path, sweep: bool) -> Result<()> {
                         .count()
                 };
                 (
-                    if stable { "yes" } else { "no" }.to_string(),
+                    format!(
+                        "{} ({})",
+                        if stable { "yes" } else { "no" },
+                        motion.map_or("too-short", |m| m.class.name())
+                    ),
                     format!("{:.1}", o.metrics.tracking.rms_last5s_m * 1e3),
                     format!("{} / {}", lost("master_to_slave"), lost("slave_to_master")),
                 )
@@ -248,7 +255,7 @@ fn presets(dir: Option<&Path>, out: &Path, sweep: bool) -> Result<()> {
             let threads = std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1);
-            let points = sweep::run_grid(sc, &kms, &bms, Criterion::DEFAULT, threads);
+            let points = sweep::run_grid(sc, &kms, &bms, threads);
             let n_stable = points.iter().filter(|p| p.stable).count();
             let n_cond = points.iter().filter(|p| p.condition_holds).count();
             format!(

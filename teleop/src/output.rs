@@ -71,10 +71,13 @@ fn print_stability(m: &RunMetrics) {
         );
     }
     let e = &m.stability.empirical;
+    let verdict = match &m.stability.motion {
+        Some(mo) => motion_line(mo),
+        None => "no verdict".to_string(),
+    };
     println!(
-        "  coupling {}: {}; peak speed in the last 5 s {:.3} m/s{}",
+        "  coupling {}: {verdict}; peak speed in the last 5 s {:.3} m/s{}",
         a.law,
-        if e.stable { "stable" } else { "NOT stable" },
         e.peak_speed_last5s_m_s,
         if a.conditions.is_empty() {
             " (no analytic condition: see stability.analytic.note in summary.json)"
@@ -100,5 +103,33 @@ fn print_stability(m: &RunMetrics) {
                 String::new()
             }
         );
+    }
+}
+
+/// `stability.motion` in words: the class and its figures.
+fn motion_line(m: &common::metrics::motion::Motion) -> String {
+    use common::metrics::motion::MotionClass;
+    let after = match m.quiet_from_s {
+        Some(t) => format!(
+            "after the input ends at {t} s, in windows of {:.1} s",
+            m.window_s
+        ),
+        None => "the input never ends".to_string(),
+    };
+    let rate = m
+        .decay_rate_1_s
+        .map_or(String::new(), |r| format!(" (envelope rate {r:.4} 1/s)"));
+    match m.class {
+        MotionClass::AtRest => format!("stable, at rest {after}"),
+        MotionClass::Settling => format!("stable, settling {after}{rate}"),
+        MotionClass::Sustained => format!(
+            "NOT stable: a sustained oscillation {after}, amplitude {} m, period {} s{rate}",
+            m.amplitude_m.map_or("-".into(), |a| format!("{a:.3}")),
+            m.period_s.map_or("-".into(), |p| format!("{p:.2}"))
+        ),
+        MotionClass::Growing => format!("NOT stable: growing {after}{rate}"),
+        MotionClass::TooShort => {
+            format!("undetermined: too short ({after}; lengthen run.duration_s)")
+        }
     }
 }

@@ -23,6 +23,8 @@ struct Live {
 pub struct Progress {
     bar: ProgressBar,
     live: Arc<Mutex<Live>>,
+    /// The link in a line, shown beside its state.
+    link: String,
     _session: zenoh::Session,
     _subs: Vec<zenoh::pubsub::Subscriber<()>>,
 }
@@ -35,6 +37,7 @@ impl Progress {
         tls: Option<&std::path::Path>,
         session: &str,
         duration_s: f64,
+        link: &str,
     ) -> Option<Progress> {
         if !std::io::stdout().is_terminal() {
             return None;
@@ -89,6 +92,7 @@ impl Progress {
         Some(Progress {
             bar,
             live,
+            link: link.to_string(),
             _session: z,
             _subs: subs,
         })
@@ -108,8 +112,8 @@ impl Progress {
         };
         self.bar.set_position((l.t_s * 1000.0) as u64);
         self.bar.set_message(format!(
-            "t {:5.1} / {:.1} s  {e}  {link}",
-            l.t_s, duration_s
+            "t {:5.1} / {:.1} s  {e}  {link} ({})",
+            l.t_s, duration_s, self.link
         ));
     }
 }

@@ -1,13 +1,10 @@
-//! `teleop sweep`: a grid of master gains (Km, Bm) run offline on all cores, classified as
-//! empirically stable or not, next to the boundary of condition (11). The runs share one
+//! `teleop sweep`: a grid of master gains (Km, Bm) run offline on all cores, classified by what
+//! the arms do after the input (`stability.motion`: at rest or settling is stable), next to the boundary of condition (11). The runs share one
 //! parsed scenario; each point changes only `master.controller.k` and `.b`.
 
 use crate::report::{self, Figure, Kind, Panel, Series};
 use anyhow::{Context, Result};
 use common::metrics::{speed_growth, StabilityCondition};
-
-/// Below this peak speed the arms count as at rest, m/s.
-const AT_REST_M_S: f64 = 1e-3;
 use common::scenario::Scenario;
 use common::sim::{simulate, DelayModel};
 use runfolder::exit::BadInput;
@@ -27,15 +24,6 @@ pub struct SweepArgs {
     /// Grid of the master damping Bm, N s/m: `MIN:MAX:COUNT`, evenly spaced.
     #[arg(long, default_value = "0.5:60:10")]
     pub bm: String,
-    /// A run counts as stable if it stays finite and its speed envelope decays: the peak speed
-    /// of either arm over the last 5 s is at most this fraction of the peak over the 5 s
-    /// before (or the arms are at rest, below 1 mm/s).
-    #[arg(long, default_value_t = 1.0)]
-    pub max_growth: f64,
-    /// ... and the peak speed of the last 5 s is below this, m/s (an arm whirling around its
-    /// base at a steady speed is not what anyone means by stable teleoperation).
-    #[arg(long, default_value_t = 1.0)]
-    pub max_speed_m_s: f64,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -47,29 +35,12 @@ pub struct SweepArgs {
     pub no_plots: bool,
 }
 
-/// The empirical stability test.
-#[derive(Debug, Clone, Copy)]
-pub struct Criterion {
-    /// Largest accepted speed growth over the last 5 s.
-    pub max_growth: f64,
-    /// Largest accepted peak speed over the last 5 s, m/s.
-    pub max_speed_m_s: f64,
-}
-
-impl Criterion {
-    /// The defaults of `teleop sweep`.
-    pub const DEFAULT: Criterion = Criterion {
-        max_growth: 1.0,
-        max_speed_m_s: 1.0,
-    };
-
-    /// The peak speed of the last 5 s, its growth over the 5 s before, and whether the run
-    /// counts as stable.
-    pub fn judge(&self, rows: &[common::sim::TrajectoryRow], duration_s: f64) -> (f64, f64, bool) {
-        let (peak, growth) = speed_growth(rows, duration_s);
-        let stable =
-            peak < AT_REST_M_S || (growth <= self.max_growth && peak <= self.max_speed_m_s);
-        (peak, growth, stable)
+/// `sc` lengthened, if it must be, so that the verdict has its windows after the input
+/// (`common::metrics::motion::min_duration_s`, rounded up to a second).
+pub fn long_enough(sc: &Scenario) -> Result<Scenario> {
+    match common::metrics::motion::min_duration_s(sc) {
+        Some(d) if d > sc.duration_s => Ok(sc.with_duration_s(d.ceil())?),
+        _ => Ok(sc.clone()),
     }
 }
 
@@ -88,8 +59,12 @@ pub struct Point {
     pub peak_speed_last5s_m_s: f64,
     /// That peak over the peak of the 5 s before (NaN if not finite).
     pub speed_growth: f64,
-    /// Empirically stable: finite, and decaying or at rest.
+    /// At rest or settling after the input (`stability.motion`).
     pub stable: bool,
+    /// `at-rest`, `settling`, `sustained`, `growing` or `too-short`.
+    pub motion: &'static str,
+    /// The speed envelope's decay rate after the input, 1/s (NaN if none).
+    pub decay_rate_1_s: f64,
     /// RMS tracking error, m (NaN if not finite).
     pub rms_m: f64,
     /// RMS tracking error over the last 5 s, m.
@@ -129,7 +104,7 @@ fn grid(key: &str, spec: &str) -> Result<Vec<f64>> {
 }
 
 /// Run one grid point.
-pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
+pub fn evaluate(base: &Scenario, km: f64, bm: f64) -> Point {
     let mut sc = base.clone();
     sc.master.controller.k = km;
     sc.master.controller.b = bm;
@@ -137,7 +112,8 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
     // The paper's continuous-delay model for its law, the sampled model for the others.
     match simulate(&sc, DelayModel::default_for(&sc)) {
         Ok(out) => {
-            let (peak, growth, stable) = crit.judge(&out.rows, sc.duration_s);
+            let (peak, growth) = speed_growth(&out.rows, sc.duration_s);
+            let motion = out.metrics.stability.motion.as_ref();
             Point {
                 km,
                 bm,
@@ -145,7 +121,9 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
                 finite: true,
                 peak_speed_last5s_m_s: peak,
                 speed_growth: growth,
-                stable,
+                stable: motion.is_some_and(|m| m.class.is_stable()),
+                motion: motion.map_or("too-short", |m| m.class.name()),
+                decay_rate_1_s: motion.and_then(|m| m.decay_rate_1_s).unwrap_or(f64::NAN),
                 rms_m: out.metrics.tracking.rms_m,
                 rms_last5s_m: out.metrics.tracking.rms_last5s_m,
             }
@@ -158,6 +136,8 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
             peak_speed_last5s_m_s: f64::NAN,
             speed_growth: f64::NAN,
             stable: false,
+            motion: "growing",
+            decay_rate_1_s: f64::NAN,
             rms_m: f64::NAN,
             rms_last5s_m: f64::NAN,
         },
@@ -165,18 +145,12 @@ pub fn evaluate(base: &Scenario, km: f64, bm: f64, crit: Criterion) -> Point {
 }
 
 /// Run the whole grid on `threads` threads, in the grid's order.
-pub fn run_grid(
-    base: &Scenario,
-    kms: &[f64],
-    bms: &[f64],
-    crit: Criterion,
-    threads: usize,
-) -> Vec<Point> {
+pub fn run_grid(base: &Scenario, kms: &[f64], bms: &[f64], threads: usize) -> Vec<Point> {
     let jobs: Vec<(f64, f64)> = bms
         .iter()
         .flat_map(|&b| kms.iter().map(move |&k| (k, b)))
         .collect();
-    crate::par::map(&jobs, threads, |&(k, b)| evaluate(base, k, b, crit))
+    crate::par::map(&jobs, threads, |&(k, b)| evaluate(base, k, b))
 }
 
 pub fn run(args: SweepArgs) -> Result<()> {
@@ -189,25 +163,24 @@ pub fn run(args: SweepArgs) -> Result<()> {
     }
     let kms = grid("km", &args.km)?;
     let bms = grid("bm", &args.bm)?;
-    for (key, v) in [
-        ("--max-growth", args.max_growth),
-        ("--max-speed-m-s", args.max_speed_m_s),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(BadInput(format!("{key}: must be > 0, got {v}")).into());
-        }
+    let base = long_enough(&loaded.scenario)?;
+    if base.duration_s > loaded.scenario.duration_s {
+        println!(
+            "  each run lasts {} s (not {} s): the verdict needs {} windows of {} s after the input ends at {} s",
+            base.duration_s,
+            loaded.scenario.duration_s,
+            common::metrics::motion::MIN_WINDOWS,
+            common::metrics::motion::window_s(&base),
+            common::metrics::motion::quiet_from_s(&base).unwrap_or_default()
+        );
     }
-    let crit = Criterion {
-        max_growth: args.max_growth,
-        max_speed_m_s: args.max_speed_m_s,
-    };
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1)
     });
     let started = Instant::now();
-    let points = run_grid(&loaded.scenario, &kms, &bms, crit, threads);
+    let points = run_grid(&base, &kms, &bms, threads);
     let wall = started.elapsed().as_secs_f64();
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -232,10 +205,10 @@ pub fn run(args: SweepArgs) -> Result<()> {
         wall * 1e3 * threads as f64 / points.len() as f64
     );
     println!(
-        "  empirically stable: {stable}; condition (11) holds: {cond}; (11) holds but not stable: {cond_but_unstable}"
+        "  at rest or settling after the input: {stable}; condition (11) holds: {cond}; (11) holds but not stable: {cond_but_unstable}"
     );
     if !args.no_plots {
-        let fig = stability_figure(&loaded.scenario, &points, &kms, &bms, crit);
+        let fig = stability_figure(&base, &points, &kms, &bms);
         report::write_figure(&args.out, &fig)?;
     }
     println!("  wrote {}", args.out.display());
@@ -243,13 +216,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
 }
 
 /// The empirical stability region over the grid with the boundary of condition (11).
-fn stability_figure(
-    sc: &Scenario,
-    points: &[Point],
-    kms: &[f64],
-    bms: &[f64],
-    crit: Criterion,
-) -> Figure {
+fn stability_figure(sc: &Scenario, points: &[Point], kms: &[f64], bms: &[f64]) -> Figure {
     let ks = sc.slave.controller.k;
     let bs = sc.slave.controller.b;
     let (tm, ts) = (sc.tm.upper_bound_s(), sc.ts.upper_bound_s());
@@ -285,14 +252,15 @@ fn stability_figure(
         ),
         vec![Panel::new(
             &format!(
-                "stable = finite, peak speed of the last 5 s below {} m/s and at most {} x that of the 5 s before (or at rest)",
-                crit.max_speed_m_s, crit.max_growth
+                "stable = at rest or settling (its speed envelope decaying at {:.4} 1/s or more) in the {} s after the input (stability.motion)",
+                common::metrics::motion::MIN_RATE_1_S,
+                sc.duration_s - common::metrics::motion::quiet_from_s(sc).unwrap_or_default()
             ),
             "Km (N/m)",
             "Bm (N s/m)",
             vec![
-                Series::new("stable (speed envelope decays)", report::GREEN, Kind::BigPoints, pick(&|p| p.stable)),
-                Series::new("growing or whirling", report::ORANGE, Kind::BigPoints, pick(&|p| p.finite && !p.stable)),
+                Series::new("at rest or settling", report::GREEN, Kind::BigPoints, pick(&|p| p.stable)),
+                Series::new("sustained, growing or too short", report::ORANGE, Kind::BigPoints, pick(&|p| p.finite && !p.stable)),
                 Series::new("non-finite", report::RED, Kind::BigPoints, pick(&|p| !p.finite)),
                 Series::new("boundary of (11): Bm = Km Ks (Tm^2 + Ts^2) / (2 Bs)", report::BLUE, Kind::Line, strong),
                 Series::new("boundary of (20): Bm = Km Ks (Tm + Ts)^2 / (4 Bs)", report::GREY, Kind::Thin, weak),

@@ -10,7 +10,14 @@ fn help_lists_the_public_subcommands_and_hides_the_roles() {
         .output()
         .unwrap();
     assert!(out.status.success());
-    let help = String::from_utf8_lossy(&out.stdout);
+    let all = String::from_utf8_lossy(&out.stdout);
+    // The list of commands (the tour after it names the programs by their own binaries).
+    let help = all
+        .split("Commands:")
+        .nth(1)
+        .and_then(|c| c.split("Options:").next())
+        .unwrap_or_else(|| panic!("--help has no command list:\n{all}"));
+    assert!(all.contains(teleop::TOUR), "--help ends with the tour");
     for cmd in [
         "sim", "run", "report", "paper", "sweep", "bench", "collect", "certs",
     ] {

@@ -77,10 +77,16 @@ fn assert_row_is_the_summary(row: &HashMap<String, String>, s: &serde_json::Valu
         };
         assert_eq!(got, want, "{col} of {}/{}", row["law"], row["task"]);
     }
+    let motion = &s["stability"]["motion"];
+    assert_eq!(row["motion"], motion["class"].as_str().unwrap());
     assert_eq!(
         row["stable"] == "true",
-        s["stability"]["empirical"]["stable"].as_bool().unwrap()
+        ["at-rest", "settling"].contains(&motion["class"].as_str().unwrap())
     );
+    for col in ["decay_rate_1_s", "amplitude_m", "period_s"] {
+        let got: Option<f64> = (!row[col].is_empty()).then(|| row[col].parse().unwrap());
+        assert_eq!(got, motion[col].as_f64(), "{col}");
+    }
 }
 
 #[test]

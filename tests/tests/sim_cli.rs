@@ -284,16 +284,27 @@ fn sweep_writes_its_grid_and_figure_and_refuses_bad_grids() {
             .any(|l| l.starts_with("2000.0,60.0,false,true")),
         "{text}"
     );
-    // The undamped master (Bm = 0.5) is not stable; with Bm = 60 every Km of the grid is.
+    // With Bm = 60 every Km of the grid comes to rest. The nearly undamped master (Bm = 0.5)
+    // whirls at Km = 10 and 2000 (a sustained motion), while at Km = 1005 its whirl decays at
+    // 0.06 1/s: settling, and a 200 s run of that point is indeed at rest (7 mm/s at the end;
+    // the old 5 s test called it unstable).
     let lines: Vec<Vec<&str>> = text
         .lines()
         .skip(1)
         .map(|l| l.split(',').collect())
         .collect();
-    let (bm, stable) = (col("bm"), col("stable"));
+    let (km, bm, stable, motion) = (col("km"), col("bm"), col("stable"), col("motion"));
     for l in &lines {
-        let expect = if l[bm] == "0.5" { "false" } else { "true" };
-        assert_eq!(l[stable], expect, "{l:?}");
+        let expect = match (l[km], l[bm]) {
+            ("1005.0", "0.5") => ("true", "settling"),
+            (_, "0.5") => ("false", "sustained"),
+            _ => ("true", l[motion]),
+        };
+        assert_eq!((l[stable], l[motion]), expect, "{l:?}");
+        assert!(
+            ["at-rest", "settling", "sustained"].contains(&l[motion]),
+            "{l:?}"
+        );
     }
     assert!(dir.join("stability.png").exists() && dir.join("stability.svg").exists());
     for bad in ["10:5:3", "a:b:c", "10:20", "10:20:0"] {
@@ -485,8 +496,14 @@ fn every_scenario_file_loads_and_runs() {
     }
     assert!(files.len() >= 13, "{files:?}");
     let dir = scratch("every-scenario");
+    // A person's session (`kind = "live"`) needs `teleop run`; offline it runs as a recorded
+    // session of the same hand.
+    let recorded = "operator={kind=\"recorded\", start_m=[0.55, 0.45], stiffness_n_m=200.0, damping_n_s_m=40.0, targets=[[500.0, 0.6, 0.5]]}";
     for f in files {
-        let out = teleop(&[
+        let live = std::fs::read_to_string(&f)
+            .unwrap()
+            .contains("kind = \"live\"");
+        let mut args = vec![
             "sim",
             "--no-plots",
             "--delay-model",
@@ -495,9 +512,13 @@ fn every_scenario_file_loads_and_runs() {
             "run.duration_s=2.0",
             "--scenario",
             f.to_str().unwrap(),
-            "--out",
-            dir.join(f.file_stem().unwrap()).to_str().unwrap(),
-        ]);
+        ];
+        if live {
+            args.extend(["--set", recorded]);
+        }
+        let out_dir = dir.join(f.file_stem().unwrap());
+        args.extend(["--out", out_dir.to_str().unwrap()]);
+        let out = teleop(&args);
         assert_success(&out);
     }
 }

@@ -8,6 +8,8 @@ use crate::trajectory::TrajectoryRow;
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
+pub mod bootstrap;
+pub mod motion;
 pub mod passivity;
 pub mod stability;
 pub mod task;
@@ -340,6 +342,7 @@ pub struct MetricsStream {
     condition: StabilityCondition,
     a_true: [[f64; 2]; 2],
     envelope: stability::SpeedEnvelope,
+    motion: motion::MotionStream,
     channel: passivity::ChannelStream,
     analytic: stability::Analytic,
     coupling: CouplingFigures,
@@ -369,6 +372,7 @@ impl MetricsStream {
                 arr(scenario.master.arm.gravity_params()),
             ],
             envelope: stability::SpeedEnvelope::new(d),
+            motion: motion::MotionStream::new(scenario),
             channel: passivity::ChannelStream::new(scenario.coupling),
             analytic: stability::analytic(scenario),
             coupling: CouplingFigures::of(scenario.coupling),
@@ -391,6 +395,7 @@ impl MetricsStream {
         let fe = self.fe_at(r.t_s - self.ts.delay_s(r.t_s));
         self.force_sum += (r.f_m - fe).norm_squared();
         self.envelope.push(r);
+        self.motion.push(r);
         self.channel.push(r);
         self.task.push(r);
         self.rows += 1;
@@ -427,6 +432,7 @@ impl MetricsStream {
             coupling: self.coupling,
             task: self.task.finish(),
             stability: Stability {
+                motion: Some(self.motion.finish()),
                 empirical: self.envelope.verdict(),
                 analytic: self.analytic,
             },

@@ -76,7 +76,12 @@ pub struct Analytic {
 /// `stability` of `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Stability {
-    /// The sweep's test on this run.
+    /// What the arms do after the last input: at rest, settling, sustained, growing or too
+    /// short to tell (`super::motion`). The verdict reports and comparisons use.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<super::motion::Motion>,
+    /// The old 5 s envelope test (kept for the record: it cannot tell a slow settle from a
+    /// limit cycle).
     pub empirical: Empirical,
     /// The conditions of its law.
     pub analytic: Analytic,

@@ -7,6 +7,7 @@
 //! Parsing works on strings and TOML tables; reading files is the caller's business.
 
 mod coupling;
+mod describe;
 mod files;
 mod hand;
 mod layer;
@@ -35,6 +36,10 @@ use crate::{Side, Vec2};
 
 /// The paper's setup (Section 4, slave g = 5, adaptive), also the default scenario.
 pub const PAPER_TOML: &str = include_str!("paper.toml");
+
+/// A person's first session (`teleop run --operator ...` without a scenario): the slave learns
+/// its gravity and follows the hand on the ISS-TDRSS link (`scenarios/session.toml`).
+pub const SESSION_TOML: &str = include_str!("../../../scenarios/session.toml");
 
 /// The smallest step a scenario may ask for, s (a microsecond: 10^6 RK4 steps per simulated
 /// second; nothing in the model needs finer).
@@ -215,6 +220,16 @@ impl Scenario {
                 )
             })?;
         Scenario::from_raw(raw)
+    }
+
+    /// The same scenario run for `duration_s` (validated again: the step limits apply).
+    pub fn with_duration_s(&self, duration_s: f64) -> Result<Scenario, ScenarioError> {
+        let mut table = match toml::Value::try_from(&self.raw) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => return Err(ScenarioError::Syntax("a scenario is a table".into())),
+        };
+        apply_override(&mut table, &format!("run.duration_s={duration_s:?}"))?;
+        Scenario::from_table(table)
     }
 
     /// The resolved scenario as TOML (after overrides), ready to be written next to a run.

@@ -194,12 +194,8 @@ fn sweep_against_invocations(md: &mut String, sc: &Scenario) -> Result<()> {
         .unwrap_or(1);
     let kms: Vec<f64> = (0..10).map(|i| 10.0 + 40.0 * i as f64).collect();
     let bms: Vec<f64> = (0..10).map(|i| 5.0 + 8.0 * i as f64).collect();
-    let crit = sweep::Criterion {
-        max_growth: 1.0,
-        max_speed_m_s: 1.0,
-    };
     let sweep_t = time_ms(3, || {
-        std::hint::black_box(sweep::run_grid(sc, &kms, &bms, crit, threads));
+        std::hint::black_box(sweep::run_grid(sc, &kms, &bms, threads));
     });
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("teleop-bench-{}", std::process::id()));

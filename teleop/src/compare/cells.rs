@@ -100,8 +100,17 @@ pub struct Row {
     pub k_s: f64,
     /// `Bs`, N s/m.
     pub b_s: f64,
-    /// The sweep's empirical verdict (`summary.json` `stability.empirical.stable`).
+    /// At rest or settling after the input (`summary.json` `stability.motion`).
     pub stable: bool,
+    /// What the arms do after the input: `at-rest`, `settling`, `sustained`, `growing` or
+    /// `too-short` (`common::metrics::motion`).
+    pub motion: String,
+    /// The speed envelope's decay rate after the input, 1/s (negative: growing).
+    pub decay_rate_1_s: Option<f64>,
+    /// A sustained oscillation's amplitude, m.
+    pub amplitude_m: Option<f64>,
+    /// A sustained oscillation's period, s.
+    pub period_s: Option<f64>,
     /// RMS of `|x_m - x_s|`, m.
     pub rms_tracking_m: Option<f64>,
     /// `|x_m - x_s|` at the end, m.
@@ -131,6 +140,8 @@ impl Row {
     pub fn new(cell: &Cell, m: Option<&RunMetrics>, wall_ms: f64) -> Row {
         let sc = &cell.scenario;
         let contact = m.filter(|m| m.contact.walls > 0).map(|m| &m.contact);
+        // A run that did not stay finite has no figures: it grew without bound.
+        let motion = m.and_then(|m| m.stability.motion.as_ref());
         Row {
             law: law_name(cell.law).to_string(),
             link: cell.link.clone(),
@@ -140,7 +151,14 @@ impl Row {
             b_m: sc.master.controller.b,
             k_s: sc.slave.controller.k,
             b_s: sc.slave.controller.b,
-            stable: m.is_some_and(|m| m.stability.empirical.stable),
+            stable: motion.is_some_and(|m| m.class.is_stable()),
+            motion: motion
+                .map_or(common::metrics::motion::MotionClass::Growing, |m| m.class)
+                .name()
+                .to_string(),
+            decay_rate_1_s: motion.and_then(|m| m.decay_rate_1_s),
+            amplitude_m: motion.and_then(|m| m.amplitude_m),
+            period_s: motion.and_then(|m| m.period_s),
             rms_tracking_m: m.map(|m| m.tracking.rms_m),
             final_error_m: m.map(|m| norm(m.tracking.final_m)),
             max_error_m: m.map(|m| m.tracking.max_m),

@@ -206,6 +206,18 @@ fn axes(args: &CompareArgs) -> Result<Axes> {
     Ok(axes)
 }
 
+/// The one link `spec` names (`lab`, a built-in preset or a link file): `teleop run --link`.
+pub(crate) fn link(spec: &str) -> Result<Link> {
+    if Path::new(spec).is_dir() {
+        return Err(BadInput(format!(
+            "--link {spec}: a folder; name one link (a file or a preset)"
+        ))
+        .into());
+    }
+    let mut found = links(&[spec.to_string()])?;
+    Ok(found.remove(0))
+}
+
 /// The links `--links` names, in order; the default set without it.
 fn links(given: &[String]) -> Result<Vec<Link>> {
     if given.is_empty() {

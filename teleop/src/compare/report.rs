@@ -14,15 +14,50 @@ use std::path::Path;
 /// unit, and how to read it from a row.
 type Measure<'a> = (&'a str, &'a str, f64, &'a dyn Fn(&Row) -> Option<f64>);
 
+/// From this many seeds on, a cell's spread is the 95 % bootstrap interval of its median
+/// (`common::metrics::bootstrap`); below, the seeds' minimum and maximum.
+pub const BOOTSTRAP_MIN_SEEDS: usize = 5;
+
 /// The cells of one task, law and link.
 struct Group<'a> {
     rows: Vec<&'a Row>,
+    /// `task`, `law`, `link`: what the interval's resamples are seeded from.
+    key: [&'a str; 3],
 }
 
 impl Group<'_> {
+    /// How many seeds ended in each class that is not stable, in the order of the marks.
+    fn not_stable(&self) -> Vec<(&'static str, usize)> {
+        ["sustained", "growing", "too-short"]
+            .into_iter()
+            .map(|c| (c, self.rows.iter().filter(|r| r.motion == c).count()))
+            .filter(|(_, n)| *n > 0)
+            .collect()
+    }
+    /// Seeds that did not come to rest.
     fn unstable(&self) -> usize {
         self.rows.iter().filter(|r| !r.stable).count()
     }
+    /// The median of a figure over the seeds that have it and its spread: the 95 % bootstrap
+    /// interval of the median from [`BOOTSTRAP_MIN_SEEDS`] seeds on (its resamples seeded
+    /// from the cell and `what`), the minimum and maximum below.
+    fn spread(&self, what: &str, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
+        let (median, lo, hi) = self.stats(&f)?;
+        let v: Vec<f64> = self
+            .rows
+            .iter()
+            .filter_map(|r| f(r))
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.len() < BOOTSTRAP_MIN_SEEDS {
+            return Some((median, lo, hi));
+        }
+        let [task, law, link] = self.key;
+        let seed = common::metrics::bootstrap::seed_of(&[task, law, link, what]);
+        let (a, b) = common::metrics::bootstrap::median_interval(&v, seed)?;
+        Some((median, a, b))
+    }
+
     /// Median, min and max of a figure over the seeds that have it.
     fn stats(&self, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
         let mut v: Vec<f64> = self
@@ -45,12 +80,22 @@ impl Group<'_> {
     }
 }
 
-fn group<'a>(rows: &'a [Row], task: &str, law: &str, link: &str) -> Group<'a> {
+fn group<'a>(rows: &'a [Row], task: &'a str, law: &'a str, link: &'a str) -> Group<'a> {
     Group {
         rows: rows
             .iter()
             .filter(|r| r.task == task && r.law == law && r.link == link)
             .collect(),
+        key: [task, law, link],
+    }
+}
+
+/// What a table's brackets hold for `seeds` seeds.
+fn spread_name(seeds: usize) -> &'static str {
+    if seeds >= BOOTSTRAP_MIN_SEEDS {
+        "median over seeds [95 % bootstrap interval of the median]"
+    } else {
+        "median over seeds [min, max]"
     }
 }
 
@@ -64,7 +109,7 @@ fn table(
     scale: f64,
     f: &dyn Fn(&Row) -> Option<f64>,
 ) {
-    let _ = writeln!(out, "\n{what}, median over seeds [min, max]; `unstable k/n`: k of the n seeds failed the sweep's test.\n");
+    let _ = writeln!(out, "\n{what}, {}; a mark `sustained k/n`, `growing k/n` or `too-short k/n` says k of the n seeds did not come to rest after the input: a limit cycle, a growing motion, or too little of the run after the input to tell (`stability.motion` of each cell's `summary.json`).\n", spread_name(axes.seeds.len()));
     let _ = write!(out, "| law |");
     for l in &axes.links {
         let _ = write!(out, " {} |", l.name);
@@ -78,7 +123,7 @@ fn table(
         let _ = write!(out, "| {} |", law_name(law));
         for l in &axes.links {
             let g = group(rows, task, law_name(law), &l.name);
-            let cell = match g.stats(f) {
+            let cell = match g.spread(what, f) {
                 Some((m, lo, hi)) if g.rows.len() > 1 => format!(
                     "{} [{}, {}]",
                     fmt(m * scale),
@@ -88,12 +133,11 @@ fn table(
                 Some((m, _, _)) => fmt(m * scale),
                 None => "-".into(),
             };
-            let unstable = g.unstable();
-            let mark = if unstable > 0 {
-                format!(" **unstable {unstable}/{}**", g.rows.len())
-            } else {
-                String::new()
-            };
+            let mark: String = g
+                .not_stable()
+                .iter()
+                .map(|(class, k)| format!(" **{class} {k}/{}**", g.rows.len()))
+                .collect();
             let _ = write!(out, " {cell}{mark} |");
         }
         out.push('\n');
@@ -195,19 +239,31 @@ fn findings(out: &mut String, axes: &Axes, rows: &[Row]) {
     for (task, _) in &axes.tasks {
         let mut wins: Vec<(String, Vec<String>)> = Vec::new();
         for l in &axes.links {
-            let best = axes
+            // The laws that came to rest on every seed, by median tracking error.
+            let mut ranked: Vec<(&str, (f64, f64, f64))> = axes
                 .laws
                 .iter()
                 .filter_map(|&law| {
                     let g = group(rows, task, law_name(law), &l.name);
                     (g.unstable() == 0)
-                        .then(|| g.stats(|r| r.rms_tracking_m).map(|s| (law_name(law), s.0)))
+                        .then(|| {
+                            g.spread(RMS_WHAT, |r| r.rms_tracking_m)
+                                .map(|s| (law_name(law), s))
+                        })
                         .flatten()
                 })
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            let name = best
-                .map(|b| b.0.to_string())
-                .unwrap_or_else(|| "no law".into());
+                .collect();
+            ranked.sort_by(|a, b| a.1 .0.total_cmp(&b.1 .0));
+            let name = match ranked.as_slice() {
+                [] => "no law".to_string(),
+                // With intervals, a best whose interval meets the runner-up's wins nothing.
+                [best, next, ..]
+                    if axes.seeds.len() >= BOOTSTRAP_MIN_SEEDS && next.1 .1 <= best.1 .2 =>
+                {
+                    format!("no winner (`{}` and `{}` overlap)", best.0, next.0)
+                }
+                [best, ..] => format!("`{}`", best.0),
+            };
             match wins.iter_mut().find(|w| w.0 == name) {
                 Some(w) => w.1.push(l.name.clone()),
                 None => wins.push((name, vec![l.name.clone()])),
@@ -215,11 +271,11 @@ fn findings(out: &mut String, axes: &Axes, rows: &[Row]) {
         }
         let parts: Vec<String> = wins
             .iter()
-            .map(|(law, links)| format!("`{law}` on {}", links.join(", ")))
+            .map(|(law, links)| format!("{law} on {}", links.join(", ")))
             .collect();
         let _ = write!(
             out,
-            "- **{task}**: the least tracking error among the laws stable on every seed: {}.",
+            "- **{task}**: the least tracking error among the laws at rest or settling after the input on every seed: {}.",
             parts.join("; ")
         );
         let mut broke = Vec::new();
@@ -235,9 +291,13 @@ fn findings(out: &mut String, axes: &Axes, rows: &[Row]) {
             }
         }
         if broke.is_empty() {
-            out.push_str(" Every law stayed stable on every link.\n");
+            out.push_str(" Every law came to rest (or was settling) on every link.\n");
         } else {
-            let _ = writeln!(out, " Unstable: {}.", broke.join("; "));
+            let _ = writeln!(
+                out,
+                " Did not come to rest (sustained, growing or too short): {}.",
+                broke.join("; ")
+            );
         }
     }
 }
@@ -264,15 +324,13 @@ pub fn write(
     runfolder::files::write_atomic(&dir.join("REPORT.md"), out.as_bytes())
 }
 
+/// The tracking table's title (and what its intervals are seeded from).
+const RMS_WHAT: &str = "RMS tracking error `|x_m - x_s|` (mm)";
+
 /// Per task, the tables of its figures.
 fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
     let figures: &[Measure] = &[
-        (
-            "rms_tracking_m",
-            "RMS tracking error `|x_m - x_s|` (mm)",
-            1e3,
-            &|r: &Row| r.rms_tracking_m,
-        ),
+        ("rms_tracking_m", RMS_WHAT, 1e3, &|r: &Row| r.rms_tracking_m),
         (
             "max_error_m",
             "largest `|x_m - x_s|` (mm)",
@@ -390,7 +448,7 @@ fn figures(
                 task,
                 &name,
                 &format!(
-                    "{task}: RMS tracking error (mm), median over seeds; x = unstable on some seed"
+                    "{task}: RMS tracking error (mm), median over seeds; x = not at rest or settling on some seed"
                 ),
                 1e3,
                 &|r| r.rms_tracking_m,

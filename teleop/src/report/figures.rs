@@ -7,19 +7,21 @@ use common::scenario::GravityMode;
 use common::sim::TrajectoryRow;
 use runfolder::channel::ChannelRecord;
 
+/// `<name>: <what> (<setup>, <offline|distributed>, <model> delays; link <link>)`: the
+/// plotting engine wraps it to the figure's width.
 fn title(d: &RunData, what: &str) -> String {
     let sc = &d.scenario;
     format!(
-        "{}: {what} (slave gravity {}, g = {} m/s², {}, {} delays)",
+        "{}: {what} ({}, {}, {} delays; link {})",
         sc.name,
-        sc.slave.gravity_mode.name(),
-        sc.slave.arm.g_m_s2,
+        sc.setup_description(),
         if d.kind == "run" {
             "distributed"
         } else {
             "offline"
         },
-        d.delay_model
+        d.delay_model,
+        sc.link_description()
     )
 }
 

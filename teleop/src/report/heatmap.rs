@@ -2,7 +2,7 @@
 //! written in them, PNG and SVG, for `teleop compare`'s law x link tables. Empty cells are
 //! grey; marked cells (unstable runs) are hatched with an `x` and named in the legend line.
 
-use super::plot::{plot_err, register_font, FONT};
+use super::plot::{draw_title, plot_err, register_font, shorten, title_height, title_lines, FONT};
 use anyhow::{Context, Result};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -29,6 +29,9 @@ pub struct HeatMap {
     pub decimals: usize,
 }
 
+/// A heat map's title, px.
+const HEATMAP_TITLE_PX: u32 = 20;
+
 /// viridis at five points, interpolated.
 fn color(f: f64) -> RGBColor {
     const STOPS: [(u8, u8, u8); 5] = [
@@ -51,6 +54,13 @@ fn draw<DB: DrawingBackend>(
     h: &HeatMap,
 ) -> Result<()> {
     root.fill(&WHITE).map_err(plot_err)?;
+    let (w, _) = root.dim_in_pixel();
+    let root = draw_title(
+        &root,
+        &title_lines(&h.title, HEATMAP_TITLE_PX, w),
+        HEATMAP_TITLE_PX,
+    )?;
+    let legend = shorten(&h.legend, 15, w.saturating_sub(130));
     let scale = |v: f64| if h.log { v.max(1e-300).log10() } else { v };
     let finite: Vec<f64> = h
         .values
@@ -67,7 +77,6 @@ fn draw<DB: DrawingBackend>(
     let (nr, nc) = (h.rows.len(), h.cols.len());
     let (ncols, nrows) = (nc as i32, nr as i32);
     let mut chart = ChartBuilder::on(&root)
-        .caption(&h.title, (FONT, 20))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(90)
@@ -100,7 +109,7 @@ fn draw<DB: DrawingBackend>(
         .y_labels(nr)
         .x_label_formatter(&|v| label(&h.cols, v, false))
         .y_label_formatter(&|v| label(&h.rows, v, true))
-        .x_desc(&h.legend)
+        .x_desc(&legend)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 15))
         .draw()
@@ -163,9 +172,11 @@ pub fn write_heatmap(dir: &Path, h: &HeatMap) -> Result<[PathBuf; 2]> {
     register_font();
     let png = dir.join(format!("{}.png", h.name));
     let svg = dir.join(format!("{}.svg", h.name));
+    let w = 160 + 130 * h.cols.len().max(1) as u32;
+    let title = title_lines(&h.title, HEATMAP_TITLE_PX, w).len();
     let wh = (
-        160 + 130 * h.cols.len().max(1) as u32,
-        140 + 60 * h.rows.len().max(1) as u32,
+        w,
+        110 + title_height(title, HEATMAP_TITLE_PX) + 60 * h.rows.len().max(1) as u32,
     );
     draw(BitMapBackend::new(&png, wh).into_drawing_area(), h)
         .with_context(|| format!("rendering {}", png.display()))?;

@@ -172,25 +172,157 @@ pub(super) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e:?}")
 }
 
+/// A figure's title, px (a heat map's is [`HEATMAP_TITLE_PX`]).
+pub(super) const TITLE_PX: u32 = 22;
+/// A panel's caption, px.
+const CAPTION_PX: u32 = 17;
+/// An axis's description, px.
+const AXIS_PX: u32 = 15;
+/// Space kept free at each side of a line of text, px.
+pub(super) const TEXT_MARGIN_PX: u32 = 16;
+/// Most lines a title may take; a longer one ends in an ellipsis.
+const MAX_TITLE_LINES: usize = 3;
+
+/// The width of `text` drawn at `px` in the figures' font, px.
+pub(super) fn text_width(text: &str, px: u32) -> u32 {
+    register_font();
+    (FONT, px as f64)
+        .into_font()
+        .box_size(text)
+        .map_or(u32::MAX, |(w, _)| w)
+}
+
+/// `text` on one line no wider than `width_px` at `px`: cut at a character with an ellipsis
+/// when it does not fit.
+pub(super) fn shorten(text: &str, px: u32, width_px: u32) -> String {
+    if text_width(text, px) <= width_px {
+        return text.to_string();
+    }
+    let chars: Vec<char> = text.chars().collect();
+    // The longest prefix that fits with its ellipsis (binary search: width grows with length).
+    let (mut lo, mut hi) = (0, chars.len());
+    while lo < hi {
+        let mid = (lo + hi).div_ceil(2);
+        let cut: String = chars[..mid]
+            .iter()
+            .collect::<String>()
+            .trim_end()
+            .to_string()
+            + "…";
+        if text_width(&cut, px) <= width_px {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    chars[..lo]
+        .iter()
+        .collect::<String>()
+        .trim_end()
+        .to_string()
+        + "…"
+}
+
+/// `text` broken at spaces into at most `max_lines` lines no wider than `width_px` at `px`; a
+/// word wider than a line, or the last line of a text that goes on, is shortened.
+pub(super) fn wrap(text: &str, px: u32, width_px: u32, max_lines: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    let mut current = String::new();
+    for word in text.split_whitespace() {
+        let candidate = if current.is_empty() {
+            word.to_string()
+        } else {
+            format!("{current} {word}")
+        };
+        if current.is_empty() || text_width(&candidate, px) <= width_px {
+            current = candidate;
+        } else {
+            lines.push(std::mem::take(&mut current));
+            current = word.to_string();
+        }
+    }
+    if !current.is_empty() || lines.is_empty() {
+        lines.push(current);
+    }
+    if lines.len() > max_lines {
+        let rest = lines[max_lines - 1..].join(" ");
+        lines.truncate(max_lines - 1);
+        lines.push(rest);
+    }
+    lines
+        .into_iter()
+        .map(|l| shorten(&l, px, width_px))
+        .collect()
+}
+
+/// Distance between two title lines, px.
+fn line_height(px: u32) -> u32 {
+    px * 13 / 10
+}
+
+/// The height the title lines take at the top of a figure, px.
+pub(super) fn title_height(lines: usize, px: u32) -> u32 {
+    10 + line_height(px) * lines.max(1) as u32
+}
+
+/// The title of a figure `width_px` wide, as the lines it is drawn in.
+pub(super) fn title_lines(title: &str, px: u32, width_px: u32) -> Vec<String> {
+    wrap(
+        title,
+        px,
+        width_px.saturating_sub(2 * TEXT_MARGIN_PX),
+        MAX_TITLE_LINES,
+    )
+}
+
+/// Draw `lines` centred at the top of `root`; the area below them is returned.
+pub(super) fn draw_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    lines: &[String],
+    px: u32,
+) -> Result<DrawingArea<DB, Shift>> {
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
+    let (w, _) = root.dim_in_pixel();
+    let (top, rest) = root.split_vertically(title_height(lines.len(), px));
+    let style = TextStyle::from((FONT, px).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+    for (i, line) in lines.iter().enumerate() {
+        let y = 6 + (i as u32 * line_height(px)) as i32;
+        top.draw(&Text::new(line.clone(), ((w / 2) as i32, y), style.clone()))
+            .map_err(plot_err)?;
+    }
+    Ok(rest)
+}
+
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<()> {
     root.fill(&WHITE).map_err(plot_err)?;
-    let root = root.titled(&fig.title, (FONT, 22)).map_err(plot_err)?;
+    let (w, _) = root.dim_in_pixel();
+    let root = draw_title(&root, &title_lines(&fig.title, TITLE_PX, w), TITLE_PX)?;
     let areas = root.split_evenly((fig.panels.len().max(1), 1));
     for (area, panel) in areas.iter().zip(&fig.panels) {
         let (x0, x1, y0, y1) = bounds(&panel.series);
+        let (aw, ah) = area.dim_in_pixel();
+        let caption = shorten(
+            &panel.caption,
+            CAPTION_PX,
+            aw.saturating_sub(2 * TEXT_MARGIN_PX),
+        );
+        let x_desc = shorten(&panel.x_label, AXIS_PX, aw.saturating_sub(150));
+        let y_desc = shorten(&panel.y_label, AXIS_PX, ah.saturating_sub(90));
         let mut chart = ChartBuilder::on(area)
             .margin(12)
+            // Room for the last tick label, centred on the right edge of the plot.
+            .margin_right(32)
             .x_label_area_size(45)
             .y_label_area_size(75)
-            .caption(&panel.caption, (FONT, 17))
+            .caption(&caption, (FONT, CAPTION_PX))
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(plot_err)?;
         chart
             .configure_mesh()
-            .x_desc(&panel.x_label)
-            .y_desc(&panel.y_label)
+            .x_desc(&x_desc)
+            .y_desc(&y_desc)
             .label_style((FONT, 13))
-            .axis_desc_style((FONT, 15))
+            .axis_desc_style((FONT, AXIS_PX))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(plot_err)?;
@@ -241,9 +373,17 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
     Ok(())
 }
 
-/// Size of a figure with `panels` panels, px.
-pub(super) fn size(panels: usize) -> (u32, u32) {
-    (1100, 120 + 330 * panels.max(1) as u32)
+/// Width of every figure, px.
+const FIGURE_WIDTH_PX: u32 = 1100;
+
+/// Size of `fig`, px: its panels and as many title lines as its title takes.
+pub(super) fn size(fig: &Figure) -> (u32, u32) {
+    let lines = title_lines(&fig.title, TITLE_PX, FIGURE_WIDTH_PX).len() as u32;
+    let extra = lines.saturating_sub(1) * line_height(TITLE_PX);
+    (
+        FIGURE_WIDTH_PX,
+        120 + extra + 330 * fig.panels.len().max(1) as u32,
+    )
 }
 
 /// Write `fig` as `dir/<name>.png` and `dir/<name>.svg`.
@@ -251,7 +391,7 @@ pub fn write_figure(dir: &Path, fig: &Figure) -> Result<[PathBuf; 2]> {
     register_font();
     let png = dir.join(format!("{}.png", fig.name));
     let svg = dir.join(format!("{}.svg", fig.name));
-    let wh = size(fig.panels.len());
+    let wh = size(fig);
     draw(BitMapBackend::new(&png, wh).into_drawing_area(), fig)
         .with_context(|| format!("rendering {}", png.display()))?;
     draw(SVGBackend::new(&svg, wh).into_drawing_area(), fig)

@@ -86,10 +86,17 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = runfolder::McapEncoding::Protobuf)]
     pub mcap_encoding: runfolder::McapEncoding,
     /// A person drives the master: `live` (from the live view's panels, `--live`) or
-    /// `keyboard` (this terminal: arrows, space, q). A scenario whose operator is not
+    /// `keyboard` (this terminal: arrows, space, q). Without `--scenario` the session runs the
+    /// built-in first-session setup (scenarios/session.toml: the slave learns its gravity and
+    /// follows the hand on the iss-tdrss link); a scenario whose operator is not
     /// `kind = "live"` gets the default live hand (target at [0.55, 0.45] m, 200 N/m, 40 N s/m).
     #[arg(long, value_enum)]
     pub operator: Option<OperatorSource>,
+    /// The link of a person's session (`--operator` without `--scenario`): `lab`, a built-in
+    /// preset (`teleop channel presets` lists them) or a link file; its delays and channel
+    /// replace the session's (default: iss-tdrss), whose gains are stable on every preset.
+    #[arg(long, value_name = "NAME|FILE", requires = "operator")]
+    pub link: Option<String>,
 }
 
 /// `--operator` values.
@@ -121,13 +128,57 @@ impl RunArgs {
     }
 }
 
-pub fn run(args: RunArgs) -> Result<()> {
-    let mut loaded = args.scenario.load()?;
+/// The scenario these flags ask for: a file or the paper; a person's first session when
+/// `--operator` comes without `--scenario`.
+fn load_scenario(args: &RunArgs) -> Result<LoadedScenario> {
+    if args.operator.is_some() && args.scenario.scenario.is_none() {
+        return session_scenario(args);
+    }
+    if args.link.is_some() {
+        return Err(runfolder::exit::BadInput(
+            "--link puts a person's session on a link: it needs --operator and no --scenario (a scenario file has its own [delay.*] and [channel])".into(),
+        )
+        .into());
+    }
+    let loaded = args.scenario.load()?;
     if args.operator.is_some() && loaded.scenario.hand == common::hand::Hand::Model {
         let mut with_hand = args.scenario.clone();
         with_hand.set.push(DEFAULT_LIVE_HAND.into());
-        loaded = with_hand.load()?;
+        return with_hand.load();
     }
+    Ok(loaded)
+}
+
+/// The built-in first session (`scenarios/session.toml`), on `--link` if given: the link's
+/// tables replace the session's and the user's `--set`s come last. The session keeps its own
+/// gains, which are stable on every built-in link (`common/tests/session.rs`).
+fn session_scenario(args: &RunArgs) -> Result<LoadedScenario> {
+    use common::scenario::{Scenario, SESSION_TOML};
+    let Some(spec) = &args.link else {
+        return args.scenario.load_or(SESSION_TOML, "built-in session");
+    };
+    let link = crate::compare::link(spec)?;
+    let session =
+        Scenario::from_toml_str(SESSION_TOML, &[]).expect("the built-in session is valid");
+    let mut sets = vec![format!("run.name=\"session-{}\"", link.name)];
+    sets.extend(args.scenario.set.iter().cloned());
+    let sc = link
+        .scenario(
+            SESSION_TOML,
+            session.raw.coupling.law,
+            session.channel.master_to_slave.seed,
+            common::compare::Gains::of(&session),
+            &sets,
+        )
+        .map_err(|e| anyhow::Error::new(e).context(format!("the session on link {}", link.name)))?;
+    Ok(LoadedScenario::new(
+        sc,
+        format!("built-in session on {}", link.name),
+    ))
+}
+
+pub fn run(args: RunArgs) -> Result<()> {
+    let loaded = load_scenario(&args)?;
     let sc = &loaded.scenario;
     let session = args.session.clone().unwrap_or_else(fresh_session);
     let dir = args
@@ -174,6 +225,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     println!(
         "{}: starting channel-emulator, master and slave (session {session}); {} s of real time",
         sc.name, sc.duration_s
+    );
+    println!(
+        "  setup: {}; link: {}",
+        sc.setup_description(),
+        sc.link_description()
     );
     if let Some(addr) = &args.live {
         // Refuse an address that cannot be served before anything starts (the emulator binds

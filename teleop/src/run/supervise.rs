@@ -74,6 +74,8 @@ pub struct Launch {
     pub grace_s: f64,
     /// This terminal drives the master's hand (`--operator keyboard`).
     pub keyboard: Option<super::keyboard::KeyboardSetup>,
+    /// The link in a line, for the status line (`Scenario::link_description`).
+    pub link: String,
 }
 
 impl Launch {
@@ -92,6 +94,7 @@ impl Launch {
             mcap_encoding: runfolder::McapEncoding::Protobuf,
             grace_s: sc.tm.upper_bound_s().max(sc.ts.upper_bound_s()) + sc.link.timeout_s + 0.3,
             keyboard: None,
+            link: sc.link_description(),
         }
     }
 }
@@ -189,6 +192,7 @@ pub fn run_pairs_children(
         launch.tls.as_deref(),
         &pairs[0].0,
         launch.duration_s,
+        &launch.link,
     );
     // Held until the run is over; dropping it gives the terminal back.
     let _keyboard = match &launch.keyboard {
