@@ -217,8 +217,10 @@ fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do
         } else {
             // FIXME(issue 30, tdpa's energy accounting): the arms' motion grows after the
             // input while both observers report no deficit, so energy enters where the
-            // observers do not count it. This asserts what happens today; mend the law and
-            // turn it into `Settling`.
+            // observers do not count it: through the channel's jitter (with the slave's
+            // gravity known the case settles without it) and through the slave's adaptive
+            // gravity estimate (it grows here even without jitter). This asserts what happens
+            // today; mend the law and turn it into `Settling`.
             assert_eq!(motion, MotionClass::Growing, "{law}");
         }
         // And passive as each law counts it, where its controller worked hardest (tdpa's
