@@ -156,11 +156,6 @@ pub fn default_gains(law: LawName, class: LinkClass) -> Gains {
     }
 }
 
-/// `--tune`'s grid: each law's default gains with the springs and the dampers scaled by
-/// these factors (3 x 3 = 9 candidates per law and link), judged on the `free` task with the
-/// first seed; the stable candidate of least RMS tracking error wins.
-pub const TUNE_SCALES: [f64; 3] = [0.5, 1.0, 2.0];
-
 /// One link of the matrix: its name and the tables it puts in a cell's scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Link {

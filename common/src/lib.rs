@@ -28,6 +28,7 @@ pub mod sim;
 pub mod tick;
 pub mod trajectory;
 pub mod trig;
+pub mod tune;
 
 /// A task-space or joint-space 2-vector (m, m/s, rad, rad/s, N or N m depending on the name).
 pub type Vec2 = nalgebra::Vector2<f64>;

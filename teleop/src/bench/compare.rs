@@ -11,7 +11,7 @@ pub(super) fn bench_compare(runs: usize) -> Result<String> {
         ("default matrix, `--no-plots`", &["--no-plots"]),
         ("default matrix with REPORT.md's figures (its default)", &[]),
         (
-            "default matrix, `--tune --no-plots` (252 more runs to choose the gains)",
+            "default matrix, `--tune --no-plots` (the gains searched: 49 to 98 runs per law and link)",
             &["--tune", "--no-plots"],
         ),
     ];

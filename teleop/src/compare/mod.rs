@@ -45,8 +45,9 @@ pub struct CompareArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Pick each law's gains per link from a 3 x 3 grid around its defaults (the stable
-    /// candidate of least free-motion tracking error; see `common::compare::TUNE_SCALES`).
+    /// Search each law's gains per link: the springs' and the dampers' scale factors from
+    /// 1/8 to 8 times the defaults (widened once if the best is on a side), minimising the
+    /// free-motion tracking error among the runs that come to rest (`common::tune`).
     #[arg(long)]
     pub tune: bool,
     /// Rerun K cells, chosen by `--verify-seed`, as three processes in lockstep and check
@@ -293,7 +294,7 @@ fn link_file(path: &Path) -> Result<Link> {
 }
 
 /// Gains per `(law, link)`, with whether `--tune` chose them.
-pub type GainTable = BTreeMap<(String, String), (matrix::Gains, bool)>;
+pub type GainTable = BTreeMap<(String, String), (matrix::Gains, Option<common::tune::Optimum>)>;
 
 /// Every cell, in matrix order: task, link, law, seed.
 fn build_cells(axes: &Axes, gains: &GainTable) -> Result<Vec<Cell>> {

@@ -400,7 +400,7 @@ fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
 
 /// The gains each law used on each link.
 fn gains_section(out: &mut String, axes: &Axes, gains: &GainTable) {
-    out.push_str("\n## Gains\n\nPer law and link, `Km Bm Ks Bs` (N/m, N s/m); `tuned`: chosen by `--tune` from the 3 x 3 grid around the defaults, else the documented default for the link's class (`common::compare::default_gains`).\n\n| law |");
+    out.push_str("\n## Gains\n\nPer law and link, `Km Bm Ks Bs` (N/m, N s/m); `tuned`: the optimum `--tune` found (the springs' and the dampers' scale factors searched from 1/8 to 8 times the defaults on a refined log grid, the box widened once if the best lay on a side; `at the bound`: it still did, so the optimum may lie beyond), else the documented default for the link's class (`common::compare::default_gains`).\n\n| law |");
     for l in &axes.links {
         let _ = write!(out, " {} ({}) |", l.name, l.class().name());
     }
@@ -420,7 +420,11 @@ fn gains_section(out: &mut String, axes: &Axes, gains: &GainTable) {
                 g.b_m,
                 g.k_s,
                 g.b_s,
-                if tuned { " tuned" } else { "" }
+                match tuned {
+                    None => "",
+                    Some(o) if o.at_bound => " tuned, at the bound",
+                    Some(_) => " tuned",
+                }
             );
         }
         out.push('\n');
