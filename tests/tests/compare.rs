@@ -250,3 +250,97 @@ fn ctrl_c_leaves_a_valid_partial_table_and_says_so() {
         .all(|r| r["rms_tracking_m"].parse::<f64>().is_ok() || r["stable"] == "false"));
     assert!(!out.join("REPORT.md").exists());
 }
+
+/// `--shard I/N` and `merge`: three shards of a matrix, merged, give the unsharded run's
+/// `compare.csv` and `REPORT.md` byte for byte; a shard missing, given twice or of another
+/// matrix is refused naming it, with exit code 2.
+#[test]
+fn sharded_and_merged_is_the_single_run_byte_for_byte() {
+    let dir = scratch("compare-shards");
+    let matrix = [
+        "--laws",
+        "paper,wave",
+        "--links",
+        "lab",
+        "iss-tdrss",
+        "--tasks",
+        "free,hold",
+        "--seeds",
+        "2",
+    ];
+    let run = |extra: &[&str], out: &str| {
+        let out_dir = dir.join(out);
+        let mut args = vec!["compare"];
+        args.extend(matrix);
+        args.extend(extra);
+        args.extend(["--no-plots", "--out", out_dir.to_str().unwrap()]);
+        assert_success(&teleop(&args));
+        out_dir
+    };
+    let one = run(&[], "one");
+    let shards: Vec<_> = (1..=3)
+        .map(|i| run(&["--shard", &format!("{i}/3")], &format!("s{i}")))
+        .collect();
+    // The shards split the 16 cells: 6, 5, 5.
+    let sizes: Vec<usize> = shards
+        .iter()
+        .map(|s| rows(&s.join("compare.csv")).len())
+        .collect();
+    assert_eq!(sizes, [6, 5, 5]);
+    let merged = dir.join("merged");
+    let s: Vec<&str> = shards.iter().map(|p| p.to_str().unwrap()).collect();
+    let o = teleop(&[
+        "compare",
+        "merge",
+        s[2],
+        s[0],
+        s[1],
+        "--no-plots",
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert_success(&o);
+    for f in ["compare.csv", "REPORT.md"] {
+        assert_eq!(
+            std::fs::read(one.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f} of the merged shards is not the single run's"
+        );
+    }
+    let refused = |args: &[&str], why: &str| {
+        let o = teleop(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(why), "{args:?}: {err}");
+    };
+    let x = dir.join("x");
+    let x = x.to_str().unwrap();
+    refused(
+        &["compare", "merge", s[0], s[2], "--out", x],
+        "shard 2/3 is missing",
+    );
+    refused(
+        &["compare", "merge", s[0], s[1], s[1], s[2], "--out", x],
+        "shard 2/3 is given twice",
+    );
+    let other = run(
+        &["--shard", "2/3", "--set", "slave.arm.g_m_s2=1.62"],
+        "other",
+    );
+    refused(
+        &[
+            "compare",
+            "merge",
+            s[0],
+            other.to_str().unwrap(),
+            s[2],
+            "--out",
+            x,
+        ],
+        "of another matrix",
+    );
+    refused(
+        &["compare", "--shard", "4/3", "--out", x],
+        "--shard \"4/3\"",
+    );
+}

@@ -131,7 +131,10 @@ pub struct Row {
     pub passivity_min_j: Option<f64>,
     /// From the last input to both arms at rest, s.
     pub settle_s: Option<f64>,
-    /// The cell's wall time, ms (the only figure that differs between runs).
+    /// The cell's wall time, ms: the only figure that differs between runs, so it is not in
+    /// `compare.csv` (which is byte for byte the same however the matrix was run, sharded or
+    /// not) but in `timing.csv`.
+    #[serde(skip)]
     pub wall_ms: f64,
 }
 

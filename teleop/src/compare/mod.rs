@@ -2,11 +2,13 @@
 //! seeds run offline on all cores (each cell an offline sampled run, the model a distributed
 //! run equals bit for bit), `compare.csv` (one row per cell), `REPORT.md` with its tables and
 //! heat maps; `--verify K` reruns K cells as three processes in lockstep; `--cell` writes one
-//! cell's full run folder. The matrix itself (tasks, links, gains) is `common::compare`.
+//! cell's full run folder; `--shard I/N` and `merge` split it across machines (`shard`). The
+//! matrix itself (tasks, links, gains) is `common::compare`.
 
 mod cells;
 mod pool;
 mod report;
+mod shard;
 mod tune;
 mod verify;
 
@@ -20,7 +22,11 @@ use std::path::{Path, PathBuf};
 
 /// Arguments of `teleop compare`.
 #[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct CompareArgs {
+    /// `merge DIR...`: join shards (`--shard`) into the matrix's `compare.csv` and REPORT.md.
+    #[command(subcommand)]
+    pub action: Option<CompareAction>,
     /// Coupling laws, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "paper,nuno-pd,wave,tdpa")]
     pub laws: Vec<String>,
@@ -64,6 +70,68 @@ pub struct CompareArgs {
     /// Do not render the figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Run only shard I of N (`I/N`, from 1): the cells whose index in matrix order is I - 1
+    /// modulo N, into `--out` with `shard.json`; `teleop compare merge` joins the shards.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// What `--shard`'s I counts from: 1, or 0 for Kubernetes' `JOB_COMPLETION_INDEX`.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=1))]
+    pub shard_base: u8,
+}
+
+/// `teleop compare`'s own commands.
+#[derive(Debug, clap::Subcommand)]
+pub enum CompareAction {
+    /// Join the folders of `--shard I/N` runs into `compare.csv` and REPORT.md, byte for byte
+    /// what the matrix run on one machine writes.
+    Merge(shard::MergeArgs),
+}
+
+/// All cores (the default of `--jobs`).
+fn all_cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// The arguments that make the matrix (not where it is written, on how many threads, nor
+/// which shard): what `shard.json` records and REPORT.md's command shows.
+fn matrix_args(args: &CompareArgs) -> Vec<String> {
+    let mut v = vec!["--laws".to_string(), args.laws.join(",")];
+    if !args.links.is_empty() {
+        v.push("--links".into());
+        v.extend(args.links.iter().cloned());
+    }
+    v.extend([
+        "--tasks".to_string(),
+        args.tasks.join(","),
+        "--seeds".to_string(),
+        args.seeds.to_string(),
+    ]);
+    for s in &args.set {
+        v.push("--set".into());
+        v.push(s.clone());
+    }
+    if args.tune {
+        v.push("--tune".into());
+    }
+    v
+}
+
+/// `teleop compare ARGS` of the matrix, quoted for a shell.
+fn matrix_command(args: &CompareArgs) -> String {
+    let mut out = String::from("teleop compare");
+    for a in matrix_args(args) {
+        out.push(' ');
+        if a.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=,:".contains(c))
+        {
+            out.push_str(&a);
+        } else {
+            out.push_str(&format!("'{a}'"));
+        }
+    }
+    out
 }
 
 /// The matrix's axes, validated.
@@ -76,12 +144,16 @@ pub struct Axes {
 }
 
 pub fn run(args: CompareArgs) -> Result<()> {
+    if let Some(CompareAction::Merge(m)) = &args.action {
+        return shard::merge(m);
+    }
+    let shard = args
+        .shard
+        .as_deref()
+        .map(|s| shard::Shard::parse(s, args.shard_base as usize))
+        .transpose()?;
     let axes = axes(&args)?;
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let jobs = args.jobs.unwrap_or_else(all_cores);
     if jobs == 0 {
         return Err(BadInput("--jobs: must be >= 1".into()).into());
     }
@@ -91,7 +163,16 @@ pub fn run(args: CompareArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let gains = tune::gains(&axes, args.tune, jobs)?;
     let tune_s = started.elapsed().as_secs_f64();
-    let cells = build_cells(&axes, &gains)?;
+    let all = build_cells(&axes, &gains)?;
+    let cells: Vec<Cell> = match shard {
+        Some(s) => all
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| s.holds(*i))
+            .map(|(_, c)| c.clone())
+            .collect(),
+        None => all.clone(),
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let csv = args.out.join("compare.csv");
@@ -118,15 +199,31 @@ pub fn run(args: CompareArgs) -> Result<()> {
         );
         return Err(runfolder::exit::Interrupted.into());
     }
-    let command = command_line();
+    if let Some(s) = shard {
+        shard::Manifest {
+            shard: s.index,
+            of: s.of,
+            cells: all.len(),
+            matrix: matrix_args(&args),
+        }
+        .write(&args.out)?;
+        println!(
+            "  shard {}/{}: {} of the matrix's {} cells in {}; join the shards with `teleop compare merge DIR...`",
+            s.index,
+            s.of,
+            cells.len(),
+            all.len(),
+            csv.display()
+        );
+        return Ok(());
+    }
     report::write(
         &args.out,
         &axes,
         &gains,
         &outcome.rows,
-        &command,
+        &matrix_command(&args),
         args.no_plots,
-        wall_s,
     )?;
     println!("  wrote {} and REPORT.md", csv.display());
     if args.verify > 0 {
@@ -382,22 +479,4 @@ fn write_cell(
     }
     println!("  wrote {}", out.display());
     Ok(())
-}
-
-/// The command that reproduces this run, for REPORT.md.
-fn command_line() -> String {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    args.insert(0, "teleop".into());
-    args.iter()
-        .map(|a| {
-            if a.chars()
-                .all(|c| c.is_ascii_alphanumeric() || "-_./=,:".contains(c))
-            {
-                a.clone()
-            } else {
-                format!("'{a}'")
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(" ")
 }

@@ -70,20 +70,47 @@ pub fn run(cells: &[Cell], jobs: usize, csv: &Path) -> Result<Outcome> {
     }
     written?;
     let rows: Vec<Row> = done.into_iter().flatten().collect();
-    // In matrix order, atomically: the table a reader opens is whole either way.
+    write_rows(csv, &rows)?;
+    Ok(Outcome {
+        interrupted: stop.load(Ordering::Relaxed) && rows.len() < cells.len(),
+        rows,
+    })
+}
+
+/// `compare.csv` in the order of `rows` (matrix order), atomically, so the table a reader opens
+/// is whole either way; and `timing.csv` beside it.
+pub fn write_rows(csv: &Path, rows: &[Row]) -> Result<()> {
     let mut bytes = Vec::new();
     {
         let mut w = csv::Writer::from_writer(&mut bytes);
-        for r in &rows {
+        for r in rows {
             w.serialize(r)?;
         }
         w.flush()?;
     }
     runfolder::files::write_atomic(csv, &bytes)?;
-    Ok(Outcome {
-        interrupted: stop.load(Ordering::Relaxed) && rows.len() < cells.len(),
-        rows,
-    })
+    write_timing(csv, rows)
+}
+
+/// `timing.csv` beside `compare.csv`: each cell's wall time, the one figure that differs
+/// between runs.
+fn write_timing(csv: &Path, rows: &[Row]) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        let mut w = csv::Writer::from_writer(&mut bytes);
+        w.write_record(["law", "link", "task", "seed", "wall_ms"])?;
+        for r in rows {
+            w.write_record([
+                r.law.clone(),
+                r.link.clone(),
+                r.task.clone(),
+                r.seed.to_string(),
+                format!("{:.3}", r.wall_ms),
+            ])?;
+        }
+        w.flush()?;
+    }
+    runfolder::files::write_atomic(&csv.with_file_name("timing.csv"), &bytes)
 }
 
 fn progress(len: usize) -> ProgressBar {

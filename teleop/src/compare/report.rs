@@ -311,10 +311,9 @@ pub fn write(
     rows: &[Row],
     command: &str,
     no_plots: bool,
-    wall_s: f64,
 ) -> Result<()> {
     let mut out = String::new();
-    let _ = writeln!(out, "# Coupling laws compared\n\nCommand: `{command}` ({} cells in {wall_s:.1} s). Every cell is an offline sampled run, the model a distributed lockstep run equals byte for byte; `teleop compare --cell LAW/LINK/TASK/SEED --out DIR` writes any cell's run folder. Figures: `compare.csv` (one row per cell).", rows.len());
+    let _ = writeln!(out, "# Coupling laws compared\n\nCommand: `{command}` ({} cells; each cell's wall time is in `timing.csv`, so that this report and `compare.csv` are byte for byte the same however the matrix ran, on one machine or in shards). Every cell is an offline sampled run, the model a distributed lockstep run equals byte for byte; `teleop compare --cell LAW/LINK/TASK/SEED --out DIR` writes any cell's run folder. Figures: `compare.csv` (one row per cell).", rows.len());
     task_sections(&mut out, axes, rows);
     gains_section(&mut out, axes, gains);
     findings(&mut out, axes, rows);
