@@ -38,17 +38,22 @@ impl Group<'_> {
     fn unstable(&self) -> usize {
         self.rows.iter().filter(|r| !r.stable).count()
     }
-    /// The median of a figure over the seeds that have it and its spread: the 95 % bootstrap
-    /// interval of the median from [`BOOTSTRAP_MIN_SEEDS`] seeds on (its resamples seeded
-    /// from the cell and `what`), the minimum and maximum below.
-    fn spread(&self, what: &str, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
-        let (median, lo, hi) = self.stats(&f)?;
-        let v: Vec<f64> = self
-            .rows
+    /// A figure's finite values over the seeds, in row order.
+    fn values(&self, f: impl Fn(&Row) -> Option<f64>) -> Vec<f64> {
+        self.rows
             .iter()
             .filter_map(|r| f(r))
             .filter(|x| x.is_finite())
-            .collect();
+            .collect()
+    }
+
+    /// The median of a figure over the seeds that have it and its spread: the 95 % bootstrap
+    /// interval of the median from [`BOOTSTRAP_MIN_SEEDS`] seeds on (its resamples seeded
+    /// from the cell and `what`, drawn from the values in row order), the minimum and maximum
+    /// below.
+    fn spread(&self, what: &str, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
+        let v = self.values(f);
+        let (median, lo, hi) = median_min_max(v.clone())?;
         if v.len() < BOOTSTRAP_MIN_SEEDS {
             return Some((median, lo, hi));
         }
@@ -60,24 +65,17 @@ impl Group<'_> {
 
     /// Median, min and max of a figure over the seeds that have it.
     fn stats(&self, f: impl Fn(&Row) -> Option<f64>) -> Option<(f64, f64, f64)> {
-        let mut v: Vec<f64> = self
-            .rows
-            .iter()
-            .filter_map(|r| f(r))
-            .filter(|x| x.is_finite())
-            .collect();
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        let median = if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        };
-        Some((median, v[0], v[n - 1]))
+        median_min_max(self.values(f))
     }
+}
+
+/// Median, min and max of `v` (`None` if empty).
+fn median_min_max(mut v: Vec<f64>) -> Option<(f64, f64, f64)> {
+    if v.is_empty() {
+        return None;
+    }
+    let median = common::metrics::bootstrap::median(&mut v);
+    Some((median, v[0], v[v.len() - 1]))
 }
 
 fn group<'a>(rows: &'a [Row], task: &'a str, law: &'a str, link: &'a str) -> Group<'a> {
