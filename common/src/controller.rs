@@ -110,6 +110,20 @@ impl ControllerHalf {
         coupling_force(self.law, self.port(), (self.k, self.b), f, input)
     }
 
+    /// The part of [`coupling_force`](Self::coupling_force) that goes through the network
+    /// (without the damping injection `-b x'` and `tdpa`'s controller), N: what the passivity
+    /// observers count.
+    #[inline]
+    pub fn port_force(&self, f: &Frame, input: &StepInput) -> Vec2 {
+        crate::coupling::port_force(self.law, self.port(), self.k, f, input)
+    }
+
+    /// The energy the law's spring stores at frame `f` with the sample `input`, J.
+    #[inline]
+    pub fn port_potential(&self, f: &Frame, input: &StepInput) -> f64 {
+        crate::coupling::port_potential(self.law, self.k, f, input)
+    }
+
     /// Joint torque applied to the arm, `u = J^T F + R a_hat` (the paper's
     /// `J^T(-k e - b x') + R a_hat`), N m, at the frame `f` of the arm's own state (from
     /// `self.kinematics`). This is `tau_m` on the master and `-tau_s` on the slave, see the

@@ -26,8 +26,11 @@
 //! - `tdpa`: the time-domain passivity approach of Ryu and Hannaford around the `paper`
 //!   coupling (position-position, P+d), in the delayed-channel form of Ryu, Artigas and
 //!   Preusche: each port observes the energy that enters and leaves the network through it,
-//!   sends its input energy with its samples, and its passivity controller adds the damping
-//!   that keeps the energy it lets out below the energy the other port put in.
+//!   sends its input energy with its samples, and its passivity controller takes back the
+//!   share of the spring's force that would let out more than the other port put in (plus
+//!   the spring's store at the start), counted exactly step by step (see
+//!   [`PortObserver::tick`] and [`tdpa_step_energy`]; the side's own damping `-b x'` is not
+//!   network energy, [`port_force`]).
 //!
 //! The wave channel under time-varying delay, loss, jitter and reordering: a receiver counts
 //! the energy `dt |w|^2 / 2` of every sample it takes (each once, in sequence order) and lets
@@ -163,8 +166,9 @@ pub enum Port {
 }
 
 /// The coupling force of `law` on a side's end effector at frame `f` (the law's position and
-/// damping terms with the side's gains `k`, `b`), N. The `paper` law is `-k e - b x'`, written
-/// exactly as (8) always was.
+/// damping terms with the side's gains `k`, `b`), N: the [`port_force`] through the network,
+/// the side's own damping injection `-b x'` and `tdpa`'s passivity controller. The `paper` law
+/// is `-k e - b x'`, written exactly as (8) always was (the same operations in the same order).
 #[inline]
 pub fn coupling_force(
     law: CouplingLaw,
@@ -173,25 +177,47 @@ pub fn coupling_force(
     f: &Frame,
     input: &StepInput,
 ) -> Vec2 {
+    let damped = port_force(law, port, k, f, input) - b * f.xd_m_s;
+    match law {
+        CouplingLaw::Tdpa { .. } => damped + input.f_hold_n,
+        _ => damped,
+    }
+}
+
+/// The part of the coupling force that goes through the network: what the other side's state
+/// (its sample, its wave) makes on this end effector, N. The side's own damping injection
+/// `-b x'` is not in it: that is a damper on the arm (it only ever takes energy out of the
+/// arm), not energy the network passes on, and the passivity observers count this force only
+/// (counted in, the damper's heat became a credit the other port could spend; that is how
+/// `tdpa` once sustained a swing under jitter, issue 30).
+#[inline]
+pub fn port_force(law: CouplingLaw, port: Port, k: f64, f: &Frame, input: &StepInput) -> Vec2 {
     let e = f.x_m - input.remote.x_m;
     match law {
-        CouplingLaw::Paper => -k * e - b * f.xd_m_s,
-        CouplingLaw::Tdpa { .. } => -k * e - b * f.xd_m_s + input.f_hold_n,
+        CouplingLaw::Paper | CouplingLaw::Tdpa { .. } => -k * e,
         CouplingLaw::NunoPd {
             velocity_gain_n_s_m: d,
-        } => -k * e - d * (f.xd_m_s - input.remote.xd_m_s) - b * f.xd_m_s,
+        } => -k * e - d * (f.xd_m_s - input.remote.xd_m_s),
         CouplingLaw::Wave {
             impedance_n_s_m: bw,
             drift_gain_1_s: lambda,
         } => {
             let s = (2.0 * bw).sqrt();
             match port {
-                Port::Master => -(bw * f.xd_m_s + s * input.wave_in) - b * f.xd_m_s,
-                Port::Slave => {
-                    s * input.wave_in - bw * slave_flow(lambda, f.xd_m_s, e) - b * f.xd_m_s
-                }
+                Port::Master => -(bw * f.xd_m_s + s * input.wave_in),
+                Port::Slave => s * input.wave_in - bw * slave_flow(lambda, f.xd_m_s, e),
             }
         }
+    }
+}
+
+/// The energy stored in the spring of [`port_force`] at frame `f`, `k |e|^2 / 2`, J (`wave`
+/// has no spring: zero). The observers start from it: the network's store at the start.
+#[inline]
+pub fn port_potential(law: CouplingLaw, k: f64, f: &Frame, input: &StepInput) -> f64 {
+    match law {
+        CouplingLaw::Wave { .. } => 0.0,
+        _ => 0.5 * k * (f.x_m - input.remote.x_m).norm_squared(),
     }
 }
 
@@ -273,22 +299,27 @@ impl WaveBudget {
 /// network through the port, the energy that left through it, and the controller's.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PortObserver {
+    /// The energy the port stored at the start ([`port_potential`]), J.
+    pub initial_j: f64,
     /// Energy in through this port, J (sent with the samples).
     pub in_j: f64,
-    /// Energy out through this port, J.
+    /// Energy out through this port, J (`tdpa`: with its controller's force).
     pub out_j: f64,
-    /// Energy the passivity controller dissipated, J.
+    /// Energy the passivity controller held back (what the port would have let out without
+    /// it, on the step's prediction), J.
     pub pc_j: f64,
     /// The observed energy's smallest value so far (after the controller), J.
     pub observed_min_j: f64,
     /// Ticks at which the controller acted.
     pub pc_ticks: u64,
+    /// The other port's input energy in the sample held at the last tick, J.
+    remote_in_j: f64,
 }
 
 /// What the observer did at one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Observed {
-    /// The observed energy `E_in(remote, delayed) - E_out + E_pc` after the controller, J.
+    /// The observed energy `E_0 + E_in(remote, delayed) - E_out` after the controller, J.
     pub observed_j: f64,
     /// The damping the controller added over the step, N s/m.
     pub damping_n_s_m: f64,
@@ -297,11 +328,19 @@ pub struct Observed {
 }
 
 impl PortObserver {
-    /// Observe a tick: the coupling force `f_n` on the arm and the port's flow `v_m_s`
-    /// (velocity, or displacement over the step divided by `dt_s`), with `remote_in_j` the
-    /// other port's input energy in the sample held. With `control`, the passivity
-    /// controller adds the damping `alpha = -E_obs / (dt |v|^2)` that brings the observed
-    /// energy back to zero, as a force `-alpha v` held over the step.
+    /// Observe a tick: the port's force `f_n` on the arm (the spring, [`port_force`]) and its
+    /// flow `v_m_s` (velocity, or displacement over the step divided by `dt_s`), with
+    /// `remote_in_j` the other port's input energy in the sample held. The sums hold what
+    /// the steps so far exactly did ([`settle`](Self::settle)); the step ahead is predicted
+    /// with the force and the flow held over it (a rectangle).
+    ///
+    /// With `control`, the passivity controller takes back the share of the force that would
+    /// let out more than the observed energy: it holds `-(1 - beta) F` over the step (the
+    /// spring's reference moved toward the arm), with `beta in [0, 1]` the largest the energy
+    /// allows. A share of a spring force, never more: it cannot reverse the arm within a step
+    /// (the injected damping `alpha = -E_obs / (dt |v|^2)` it replaces could, by orders of
+    /// magnitude near a turning point, its held force then doing work on the arm instead of
+    /// taking it: issue 30).
     pub fn tick(
         &mut self,
         f_n: Vec2,
@@ -310,30 +349,74 @@ impl PortObserver {
         dt_s: f64,
         control: bool,
     ) -> Observed {
-        // Power from the arm into the network: the arm moving against the coupling force.
-        let e = -f_n.dot(&v_m_s) * dt_s;
-        if e >= 0.0 {
-            self.in_j += e;
-        } else {
-            self.out_j -= e;
-        }
-        let mut observed = remote_in_j - self.out_j + self.pc_j;
+        self.remote_in_j = remote_in_j;
+        // Energy from the arm into the network over the step ahead, predicted.
+        let mut e = -f_n.dot(&v_m_s) * dt_s;
         let mut out = Observed::default();
-        let v2 = v_m_s.norm_squared();
-        if control && observed < 0.0 && v2 > 0.0 {
-            let alpha = -observed / (dt_s * v2);
-            out.damping_n_s_m = alpha;
-            out.f_pc_n = -alpha * v_m_s;
-            // What the controller's force dissipates over the step, from the force itself
-            // (`alpha |v|^2 dt`, the deficit, when it opposes the flow as it must).
-            self.pc_j -= out.f_pc_n.dot(&v_m_s) * dt_s;
-            self.pc_ticks += 1;
-            observed = remote_in_j - self.out_j + self.pc_j;
+        if !control {
+            // An observer alone (every law but `tdpa`) counts the rectangle as it goes.
+            if e >= 0.0 {
+                self.in_j += e;
+            } else {
+                self.out_j -= e;
+            }
+            out.observed_j = self.budget_j();
+            self.observed_min_j = self.observed_min_j.min(out.observed_j);
+            return out;
         }
-        self.observed_min_j = self.observed_min_j.min(observed);
-        out.observed_j = observed;
+        let budget = self.budget_j();
+        if e < 0.0 && budget + e < 0.0 {
+            // Take back the share of this step's output the budget does not cover (all of it
+            // when the budget is spent).
+            let share = ((-(budget + e)) / -e).min(1.0);
+            out.f_pc_n = -share * f_n;
+            let held_back = share * -e;
+            out.damping_n_s_m = held_back / (dt_s * v_m_s.norm_squared());
+            self.pc_j += held_back;
+            self.pc_ticks += 1;
+            e += held_back;
+        }
+        out.observed_j = budget + e.min(0.0);
         out
     }
+
+    /// The observed energy now, exactly (the steps settled so far): `E_0 + E_in(remote,
+    /// delayed) - E_out`, J.
+    pub fn budget_j(&self) -> f64 {
+        self.initial_j + self.remote_in_j - self.out_j
+    }
+
+    /// The step is over: count what it exactly put into the network through the port, the
+    /// controller's force included, `e_in_j` (negative: out of it), J.
+    pub fn settle(&mut self, e_in_j: f64) {
+        if e_in_j >= 0.0 {
+            self.in_j += e_in_j;
+        } else {
+            self.out_j -= e_in_j;
+        }
+        self.observed_min_j = self.observed_min_j.min(self.budget_j());
+    }
+
+    /// The controller's answer when the step its share allowed let out more than the exact
+    /// energy did: the whole port force `f_n` taken back over the step (flow `v_m_s`), J.
+    pub fn cut_whole(&self, f_n: Vec2, v_m_s: Vec2, dt_s: f64) -> Observed {
+        let held_back = (f_n.dot(&v_m_s) * dt_s).max(0.0);
+        Observed {
+            observed_j: self.budget_j(),
+            damping_n_s_m: held_back / (dt_s * v_m_s.norm_squared()).max(f64::MIN_POSITIVE),
+            f_pc_n: -f_n,
+        }
+    }
+}
+
+/// The energy an arm put into `tdpa`'s network over a step that moved its end effector from
+/// `x0_m` to `x1_m` with the remote position `r_m` and the controller's force `f_pc_n` held,
+/// J (negative: it received energy): the spring's `k (|x1 - r|^2 - |x0 - r|^2) / 2` (exact
+/// along any path: the force is a gradient) less the controller's work `f_pc . (x1 - x0)`.
+/// What [`PortObserver::settle`] takes.
+pub fn tdpa_step_energy(k: f64, (x0_m, x1_m): (Vec2, Vec2), r_m: Vec2, f_pc_n: Vec2) -> f64 {
+    0.5 * k * ((x1_m - r_m).norm_squared() - (x0_m - r_m).norm_squared())
+        - f_pc_n.dot(&(x1_m - x0_m))
 }
 
 #[cfg(test)]

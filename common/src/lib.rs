@@ -21,6 +21,7 @@ pub mod link;
 pub mod metrics;
 pub mod operator;
 pub mod plant;
+pub mod receiver;
 pub mod rk4;
 pub mod scenario;
 pub mod side;

@@ -161,22 +161,67 @@ impl ArmSide {
         state: &SideState,
         f0: &Frame,
         dt_s: f64,
-        mut remote: impl FnMut(f64) -> StepInput,
+        remote: impl FnMut(f64) -> StepInput,
     ) -> SideState {
+        self.step_inner::<false>(t_s, state, f0, dt_s, remote).0
+    }
+
+    /// [`step_from`](Self::step_from), bit for bit the same state, and the work the network's
+    /// forces did on the arm over the step as RK4 integrates it, J: `dt/6 (P1 + 2 P2 + 2 P3 +
+    /// P4)` of the power `(F_port + F_hold) . x'` at the four stages ([`coupling::port_force`]
+    /// and `tdpa`'s held controller force; the arm's own damping `-b x'` is not the
+    /// network's). What the arm physically receives through the coupling, for the audit
+    /// of the passivity observers.
+    ///
+    /// [`coupling::port_force`]: crate::coupling::port_force
+    pub fn step_measured(
+        &self,
+        t_s: f64,
+        state: &SideState,
+        f0: &Frame,
+        dt_s: f64,
+        remote: impl FnMut(f64) -> StepInput,
+    ) -> (SideState, f64) {
+        self.step_inner::<true>(t_s, state, f0, dt_s, remote)
+    }
+
+    #[inline]
+    fn step_inner<const MEASURE: bool>(
+        &self,
+        t_s: f64,
+        state: &SideState,
+        f0: &Frame,
+        dt_s: f64,
+        mut remote: impl FnMut(f64) -> StepInput,
+    ) -> (SideState, f64) {
         let ff = rk4::stage_times(t_s, dt_s).map(|t| self.time_force_n(t));
+        let (mut power, mut stage) = ([0.0; 4], 0);
+        let mut measure = |f: &Frame, input: &StepInput| {
+            if MEASURE {
+                let f_net = self.controller.port_force(f, input) + input.f_hold_n;
+                power[stage] = f_net.dot(&f.xd_m_s);
+                stage += 1;
+            }
+        };
         let y = rk4::step_indexed(
             |k, t, y| {
+                let input = remote(t);
                 if k == 0 {
-                    self.derivative_at(f0, state.a_hat(), &remote(t), ff[0])
+                    measure(f0, &input);
+                    self.derivative_at(f0, state.a_hat(), &input, ff[0])
                 } else {
-                    self.derivative_with(y, &remote(t), ff[k])
+                    let s = SideState(*y);
+                    let f = self.controller.kinematics.frame(s.q_rad(), s.qd_rad_s());
+                    measure(&f, &input);
+                    self.derivative_at(&f, s.a_hat(), &input, ff[k])
                 }
             },
             t_s,
             &state.0,
             dt_s,
         );
-        self.finish_step(y)
+        let work_j = dt_s / 6.0 * (power[0] + 2.0 * (power[1] + power[2]) + power[3]);
+        (self.finish_step(y), work_j)
     }
 
     /// Advance with the coupling switched off: the remote position is taken to be the arm's own

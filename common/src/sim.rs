@@ -152,8 +152,18 @@ pub fn simulate_into(
             }
             Ok(run_continuous(scenario, sink)?)
         }
-        DelayModel::Sampled => Ok(run_sampled(scenario, sink)?),
+        DelayModel::Sampled => Ok(run_sampled(scenario, sink, false)?),
     }
+}
+
+/// The sampled model with both loops audited ([`ArmLoop::audit`]): every side row carries
+/// the work the network's forces did on its arm, as RK4 integrated it (the run otherwise bit
+/// for bit [`simulate_into`]'s). For checking the passivity observers against physics.
+pub fn simulate_audited(scenario: &Scenario, sink: &mut dyn Sink) -> Result<SimEnd, SimError> {
+    if let crate::hand::Hand::Live(_) = scenario.hand {
+        return Err(SimError::LiveOperator);
+    }
+    Ok(run_sampled(scenario, sink, true)?)
 }
 
 fn check(side: Side, t_s: f64, step: u64, s: &SideState) -> Result<(), NonFinite> {
@@ -232,9 +242,13 @@ impl Sink for Collect {
 
 /// The sampled model: each side an [`ArmLoop`], each direction a [`ChannelModel`] feeding the
 /// other side's [`Receiver`], in the order a process does it (publish, release, finish).
-fn run_sampled(sc: &Scenario, sink: &mut dyn Sink) -> Result<SimEnd, NonFinite> {
+fn run_sampled(sc: &Scenario, sink: &mut dyn Sink, audit: bool) -> Result<SimEnd, NonFinite> {
     let mut master = ArmLoop::new(sc, Side::Master);
     let mut slave = ArmLoop::new(sc, Side::Slave);
+    if audit {
+        master.audit();
+        slave.audit();
+    }
     // to_slave carries master samples (Tm), to_master slave samples (Ts).
     let mut m_to_s = ChannelModel::new(sc, Side::Master);
     let mut s_to_m = ChannelModel::new(sc, Side::Slave);

@@ -17,121 +17,13 @@
 
 use crate::arm::Frame;
 use crate::coupling::{self, CouplingLaw, Payload, PortObserver, StepInput, WaveBudget};
-use crate::delay::DelayLine;
 use crate::environment::{ContactMeter, ContactStats};
 use crate::link::{LinkMonitor, LinkState, OnOutage, OutageStats};
+pub use crate::receiver::{released_by, Arrival, Held, Receiver, DELIVERY_EPS_S};
 use crate::scenario::Scenario;
 use crate::side::{ArmSide, SideState};
 use crate::sim::NonFinite;
 use crate::{Side, Vec2};
-
-/// Tolerance on delivery times, s: a sample due at a tick is released at that tick even if
-/// floating point puts its due time a hair after it.
-pub const DELIVERY_EPS_S: f64 = 1e-9;
-
-/// Is a sample due at `due_s` released by the tick at `t_s`? The one delivery rule.
-#[inline]
-pub fn released_by(due_s: f64, t_s: f64) -> bool {
-    due_s <= t_s + DELIVERY_EPS_S
-}
-
-/// What the receiver holds at a tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Held {
-    /// The held remote sample (the sender's initial position, at rest, before any sample).
-    pub remote: Payload,
-    /// Its sequence number (`None`: the initial position).
-    pub seq: Option<u64>,
-    /// A newer sample was taken at this tick.
-    pub fresh: bool,
-    /// `sum |w|^2` of the waves of the samples taken at this tick, each newer than the one
-    /// held before it (the wave budget's income).
-    pub taken_wave_sq: f64,
-}
-
-/// Whether a sample reached the receiver before the tick that should use it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Arrival {
-    /// In time: it will be released at its due tick.
-    OnTime,
-    /// After its due tick had been read: it is released at the next tick instead.
-    Late,
-}
-
-/// The receiving end of one direction: samples wait for their due tick in a [`DelayLine`],
-/// and the newest released one (highest sequence number) is held.
-#[derive(Debug, Clone)]
-pub struct Receiver {
-    line: DelayLine<Payload>,
-    held: Held,
-    last_read_s: f64,
-    stale: u64,
-    late: u64,
-}
-
-impl Receiver {
-    /// A receiver that holds `x0_m` (the sender's initial position) until a sample is released.
-    pub fn new(x0_m: Vec2) -> Receiver {
-        Receiver {
-            line: DelayLine::new(),
-            held: Held {
-                remote: Payload::at_rest(x0_m),
-                seq: None,
-                fresh: false,
-                taken_wave_sq: 0.0,
-            },
-            last_read_s: f64::NEG_INFINITY,
-            stale: 0,
-            late: 0,
-        }
-    }
-
-    /// A sample `seq` arrived, due at `due_s`.
-    pub fn push(&mut self, due_s: f64, seq: u64, sample: Payload) -> Arrival {
-        self.line.push(due_s, seq, sample);
-        if released_by(due_s, self.last_read_s) {
-            self.late += 1;
-            Arrival::Late
-        } else {
-            Arrival::OnTime
-        }
-    }
-
-    /// Release everything due by the tick at `t_s` and return what is held.
-    pub fn release(&mut self, t_s: f64) -> Held {
-        self.held.fresh = false;
-        self.held.taken_wave_sq = 0.0;
-        while let Some((_, seq, x)) = self.line.pop_due(t_s + DELIVERY_EPS_S) {
-            if self.held.seq.is_none_or(|h| seq > h) {
-                self.held = Held {
-                    remote: x,
-                    seq: Some(seq),
-                    fresh: true,
-                    taken_wave_sq: self.held.taken_wave_sq + x.wave.norm_squared(),
-                };
-            } else {
-                self.stale += 1;
-            }
-        }
-        self.last_read_s = t_s;
-        self.held
-    }
-
-    /// Released samples that were older than (or the same as) the held one: not used.
-    pub fn stale(&self) -> u64 {
-        self.stale
-    }
-
-    /// Samples that arrived after their due tick had been read.
-    pub fn late(&self) -> u64 {
-        self.late
-    }
-
-    /// Samples waiting for their due tick.
-    pub fn waiting(&self) -> usize {
-        self.line.len()
-    }
-}
 
 /// What an arm publishes at a tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,14 +49,19 @@ pub struct LawSignals {
     pub wave_used_j: f64,
     /// The passivity observer's energy in through this port so far, J (every law).
     pub energy_in_j: f64,
-    /// Its energy out through this port so far, net of what the passivity controller
-    /// dissipated (`tdpa`: `E_out - E_pc`; the other laws have no controller), J.
+    /// Its energy out through this port so far (with `tdpa`'s controller), net of the energy
+    /// the port's spring stored at the start (`E_out - E_0`: what the other port must have
+    /// paid for), J.
     pub energy_out_j: f64,
-    /// The observed energy `E_in(remote, delayed) - E_out + E_pc`, J (after the passivity
+    /// The observed energy `E_0 + E_in(remote, delayed) - E_out`, J (after the passivity
     /// controller, `tdpa`; what it would be without one, the other laws).
     pub energy_observed_j: f64,
     /// The damping the passivity controller added over the step (`tdpa`), N s/m.
     pub pc_damping_n_s_m: f64,
+    /// The work the network's forces did on the arm up to this tick, as RK4 integrated it,
+    /// J: what the arm physically received through the coupling (zero unless the loop is
+    /// audited, [`ArmLoop::audit`]; not logged to files).
+    pub port_work_j: f64,
 }
 
 /// One arm's logged tick (the `<side>.csv` row without the real-time columns).
@@ -240,6 +137,9 @@ pub struct ArmLoop {
     stepped: u64,
     contact: ContactMeter,
     law: LawState,
+    /// The audit of the passivity observers, when asked for ([`ArmLoop::audit`]): the work
+    /// the network's forces did on the arm so far, as RK4 integrates it, J.
+    audit_work_j: Option<f64>,
     /// A recorded session (the master of `[operator] kind = "recorded"`): the targets and
     /// the ticks they take effect, and the next one due.
     hand: Option<(crate::hand::Recording, usize)>,
@@ -256,6 +156,8 @@ struct LawState {
     x_prev_m: Option<Vec2>,
     /// The port's energies.
     energy: PortEnergy,
+    /// Has the observer been given the energy its port stores at the start?
+    credited: bool,
 }
 
 impl ArmLoop {
@@ -278,11 +180,20 @@ impl ArmLoop {
             stepped: 0,
             contact: ContactMeter::default(),
             law: LawState::default(),
+            audit_work_j: None,
             hand: match (&sc.hand, side) {
                 (crate::hand::Hand::Recorded(r), Side::Master) => Some((r.clone(), 0)),
                 _ => None,
             },
         }
+    }
+
+    /// Measure, at every step, the work the network's forces do on the arm as RK4 integrates
+    /// it ([`ArmSide::step_measured`]; the state bit for bit the same), logged as
+    /// [`LawSignals::port_work_j`]: the physics the passivity observers' figures are checked
+    /// against. Off by default (it costs four force evaluations a step).
+    pub fn audit(&mut self) {
+        self.audit_work_j.get_or_insert(0.0);
     }
 
     /// The recorded session's target that takes effect at tick `i`, if one does.
@@ -390,7 +301,8 @@ impl ArmLoop {
         let (mut input, wave_out) = self.step_input(&held, decoupled);
         let a_hat = self.state.a_hat();
         let mut out = self.arm.outputs_at(t, &self.frame, a_hat, &input);
-        let observed = self.observe(&held, &mut input, &out);
+        let mut observed = self.observe(&held, &mut input, &out);
+        let next = (i < self.steps).then(|| self.step(t, decoupled, &mut input, &mut observed));
         if observed.f_pc_n != Vec2::zeros() {
             out = self.arm.outputs_at(t, &self.frame, a_hat, &input);
         }
@@ -424,25 +336,80 @@ impl ArmLoop {
                 wave_sent_j: e.wave_sent_j,
                 wave_used_j: e.budget.used_j,
                 energy_in_j: e.observer.in_j,
-                energy_out_j: e.observer.out_j - e.observer.pc_j,
+                energy_out_j: e.observer.out_j - e.observer.initial_j,
                 energy_observed_j: observed.observed_j,
                 pc_damping_n_s_m: observed.damping_n_s_m,
+                port_work_j: self.audit_work_j.unwrap_or(0.0),
             },
         });
-        if i < self.steps {
+        if let Some((state, frame)) = next {
             self.saturated_ticks += self.arm.saturates_at(&self.frame, a_hat, &input) as u64;
-            self.state = if decoupled {
-                self.arm.step_decoupled(t, &self.state, self.dt_s)
-            } else {
-                self.arm
-                    .step_from(t, &self.state, &self.frame, self.dt_s, |_| input)
-            };
-            self.frame = frame_of(&self.arm, &self.state);
+            self.state = state;
+            self.frame = frame;
             self.stepped += 1;
         }
         self.law.wave_in = input.wave_in;
         self.law.remote_x_m = Some(input.remote.x_m);
         TickOutcome { row, link_change }
+    }
+
+    /// The step from `t` with `input` (the arm decoupled in `damp` mode while the link is
+    /// lost), and its frame. `tdpa`: the step's energy through the port is then known
+    /// exactly ([`coupling::tdpa_step_energy`]); if it let out more than the observed energy
+    /// (the controller chose its share on the step's rectangle prediction), the step is taken
+    /// again with the whole spring force taken back, which lets nothing out (the arm only
+    /// works against a spring anchored where it starts), and the observer counts the step
+    /// that was kept. Its sums are the exact work, and never let out what was not put in.
+    fn step(
+        &mut self,
+        t: f64,
+        decoupled: bool,
+        input: &mut StepInput,
+        observed: &mut coupling::Observed,
+    ) -> (SideState, Frame) {
+        let tdpa = matches!(self.law(), CouplingLaw::Tdpa { .. }) && !decoupled;
+        let mut next = self.step_once(t, decoupled, input);
+        if tdpa {
+            let k = self.arm.controller.k;
+            let energy = |next: &(SideState, Frame, f64), input: &StepInput| {
+                coupling::tdpa_step_energy(
+                    k,
+                    (self.frame.x_m, next.1.x_m),
+                    input.remote.x_m,
+                    input.f_hold_n,
+                )
+            };
+            let mut e = energy(&next, input);
+            let observer = &self.law.energy.observer;
+            if observer.budget_j() + e < 0.0 {
+                let f_port = self.arm.controller.port_force(&self.frame, input);
+                *observed = observer.cut_whole(f_port, self.frame.xd_m_s, self.dt_s);
+                input.f_hold_n = observed.f_pc_n;
+                next = self.step_once(t, decoupled, input);
+                e = energy(&next, input);
+            }
+            self.law.energy.observer.settle(e);
+        }
+        if let (Some(work_j), w) = (&mut self.audit_work_j, next.2) {
+            *work_j += w;
+        }
+        (next.0, next.1)
+    }
+
+    /// One RK4 step with `input`: the state, its frame and (audited) the network's work.
+    fn step_once(&self, t: f64, decoupled: bool, input: &StepInput) -> (SideState, Frame, f64) {
+        let (state, w) = if decoupled {
+            (self.arm.step_decoupled(t, &self.state, self.dt_s), 0.0)
+        } else if self.audit_work_j.is_some() {
+            self.arm
+                .step_measured(t, &self.state, &self.frame, self.dt_s, |_| *input)
+        } else {
+            let s = self
+                .arm
+                .step_from(t, &self.state, &self.frame, self.dt_s, |_| *input);
+            (s, 0.0)
+        };
+        (state, frame_of(&self.arm, &state), w)
     }
 
     /// The step's inputs from the held sample: the remote sample, and for `wave` the held wave
@@ -497,8 +464,17 @@ impl ArmLoop {
             _ => out.xd_m_s,
         };
         let control = matches!(law, CouplingLaw::Tdpa { .. });
+        let f_port_n = self.arm.controller.port_force(&self.frame, input);
+        if !self.law.credited {
+            // The energy the port's spring holds at the start (the start's offset): the
+            // network's initial store, which it may give back (without it, `tdpa` would damp
+            // the offset's closing as energy it never received).
+            self.law.energy.observer.initial_j =
+                self.arm.controller.port_potential(&self.frame, input);
+            self.law.credited = true;
+        }
         let observed = self.law.energy.observer.tick(
-            out.f_coupling_n,
+            f_port_n,
             flow,
             held.remote.energy_in_j,
             self.dt_s,
@@ -549,37 +525,4 @@ fn frame_of(arm: &ArmSide, state: &SideState) -> Frame {
 /// The link monitor of the side that receives `from`'s samples.
 pub fn link_monitor(sc: &Scenario, from: Side) -> LinkMonitor {
     LinkMonitor::new(sc.link.timeout_s, sc.delay_from(from).upper_bound_s())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_sample_is_used_from_its_due_tick_and_the_newest_wins() {
-        let mut r = Receiver::new(Vec2::new(9.0, 9.0));
-        let dt = 0.001;
-        let at = |x: f64| Payload::at_rest(Vec2::new(x, 0.0));
-        assert_eq!(r.push(3.0 * dt, 0, at(0.0)), Arrival::OnTime);
-        assert_eq!(r.push(5.0 * dt, 2, at(2.0)), Arrival::OnTime);
-        assert_eq!(r.push(4.0 * dt, 1, at(1.0)), Arrival::OnTime);
-        let seqs: Vec<Option<u64>> = (0..7).map(|i| r.release(i as f64 * dt).seq).collect();
-        assert_eq!(seqs, [None, None, None, Some(0), Some(1), Some(2), Some(2)]);
-        // A sample due at a tick already read is late and used at the next tick.
-        assert_eq!(r.push(5.0 * dt, 3, at(3.0)), Arrival::Late);
-        assert_eq!(r.late(), 1);
-        let h = r.release(7.0 * dt);
-        assert_eq!((h.seq, h.fresh), (Some(3), true));
-        // An older sample released later is stale, not used.
-        r.push(8.0 * dt, 1, at(5.0));
-        let h = r.release(8.0 * dt);
-        assert_eq!((h.seq, h.fresh, r.stale()), (Some(3), false, 1));
-    }
-
-    #[test]
-    fn due_times_a_hair_after_a_tick_are_released_at_it() {
-        let t = 1234.0 * 0.001;
-        assert!(released_by(t + 1e-12, t));
-        assert!(!released_by(t + 1e-6, t));
-    }
 }

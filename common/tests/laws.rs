@@ -114,19 +114,19 @@ proptest! {
     }
 }
 
-/// The observer alone (the paper's law, no controller) does see negative energy on the same
-/// kind of channel: the property above is not true by accident of the scenario.
+/// The observer alone (the paper's law, no controller) does see negative energy where the
+/// law is not passive: the property above is not true by accident of the scenario. (On the
+/// paper scenario the start's offset credits the observers with 1.45 J and 3 s never spend
+/// it; on ETS-VII with stiff gains the paper's law whirls and its observers go 100 J short.)
 #[test]
 fn without_its_controller_the_observed_energy_goes_negative() {
-    let sc = scenario(3.0, &[]);
-    let mut worst = f64::INFINITY;
-    let mut sink = EveryTick(|m: &SideRow, s: &SideRow| {
-        worst = worst
-            .min(m.law.energy_observed_j)
-            .min(s.law.energy_observed_j);
-    });
-    simulate_into(&sc, DelayModel::Sampled, &mut sink).unwrap();
-    assert!(worst < -0.01, "observed energy min {worst} J");
+    let m = common::sim::simulate(&ets_vii_stiff("paper"), DelayModel::Sampled)
+        .unwrap()
+        .metrics;
+    let p = m.passivity.expect("the sampled model observes");
+    let worst = p.master.observed_min_j.min(p.slave.observed_min_j);
+    println!("paper on ETS-VII, stiff: observed energy min {worst} J");
+    assert!(worst < -1.0, "observed energy min {worst} J");
 }
 
 /// With no delay (and the slave's gravity known) every law tracks: the master and the slave
@@ -178,28 +178,15 @@ fn with_no_delay_every_law_tracks() {
 /// windows; still 0.34 m/s at 120 s, with and without the channel's jitter).
 #[test]
 fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do_not() {
-    let preset = common::scenario::link_preset("ets-vii").unwrap();
     let run = |law: &str| {
-        let mut sets: Vec<String> = ["master", "slave"]
-            .iter()
-            .flat_map(|s| {
-                [
-                    format!("{s}.controller.k=200.0"),
-                    format!("{s}.controller.b=40.0"),
-                ]
-            })
-            .collect();
-        sets.push(format!("coupling.law=\"{law}\""));
-        let sc = Scenario::from_toml_str(preset, &sets).unwrap();
-        let m = common::sim::simulate(&sc, DelayModel::Sampled)
+        let m = common::sim::simulate(&ets_vii_stiff(law), DelayModel::Sampled)
             .unwrap()
             .metrics;
         (
             m.stability.empirical,
             m.stability
                 .motion
-                .expect("every run has its motion verdict")
-                .class,
+                .expect("every run has its motion verdict"),
             m.passivity.expect("the sampled model observes"),
         )
     };
@@ -207,22 +194,12 @@ fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do
     let (paper, paper_motion, _) = run("paper");
     println!("paper: {paper:?}");
     assert!(paper.peak_speed_last5s_m_s > 1.5, "{paper:?}");
-    assert_eq!(paper_motion, MotionClass::Growing);
+    assert_eq!(paper_motion.class, MotionClass::Growing);
     for law in ["wave", "tdpa"] {
         let (e, motion, p) = run(law);
         println!("{law}: {e:?} {motion:?}");
         assert!(e.finite && e.peak_speed_last5s_m_s < 1.0, "{law}: {e:?}");
-        if law == "wave" {
-            assert_eq!(motion, MotionClass::Settling, "{law}");
-        } else {
-            // FIXME(issue 30, tdpa's energy accounting): the arms' motion grows after the
-            // input while both observers report no deficit, so energy enters where the
-            // observers do not count it: through the channel's jitter (with the slave's
-            // gravity known the case settles without it) and through the slave's adaptive
-            // gravity estimate (it grows here even without jitter). This asserts what happens
-            // today; mend the law and turn it into `Settling`.
-            assert_eq!(motion, MotionClass::Growing, "{law}");
-        }
+        assert_eq!(motion.class, MotionClass::Settling, "{law}");
         // And passive as each law counts it, where its controller worked hardest (tdpa's
         // dissipated 31.6 J at the master, 10.7 J at the slave here).
         let c = &p.channel;
@@ -238,5 +215,152 @@ fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do
                 assert!(v >= -ROUNDING_J, "tdpa: observed min {v} J");
             }
         }
+    }
+}
+
+/// The ETS-VII preset (3.3-3.7 s each way) with `k = 200 N/m, b = 40 N s/m` on both sides and
+/// the coupling `law`.
+fn ets_vii_stiff(law: &str) -> Scenario {
+    let preset = common::scenario::link_preset("ets-vii").unwrap();
+    let mut sets: Vec<String> = ["master", "slave"]
+        .iter()
+        .flat_map(|s| {
+            [
+                format!("{s}.controller.k=200.0"),
+                format!("{s}.controller.b=40.0"),
+            ]
+        })
+        .collect();
+    sets.push(format!("coupling.law=\"{law}\""));
+    Scenario::from_toml_str(preset, &sets).unwrap()
+}
+
+/// What the arms physically received through the coupling against what the observers allow,
+/// at every tick of an audited run (`common::sim::simulate_audited`: the work of the network's
+/// forces on each arm as RK4 integrates it, four stages a step). Returns the largest excess,
+/// J (negative: within the allowance everywhere), over:
+/// - `tdpa`, each port: received <= its spring's store at the start + the other port's input
+///   energy as the held sample carried it (what its observer lets out);
+/// - `wave`, each port: received <= the energy of the waves it let out of the channel;
+/// - every law: both arms together <= the ports' store at the start (the network passive).
+fn physical_excess_j(sc: &Scenario) -> f64 {
+    struct Audit {
+        /// Each side's input energy after each tick (`[master, slave]`).
+        in_j: [Vec<f64>; 2],
+        /// Per tick: received, carried input of the other side, wave let out; per side.
+        rows: Vec<[(f64, f64, f64); 2]>,
+    }
+    impl Sink for Audit {
+        fn row(&mut self, _: &TrajectoryRow) {}
+        fn sides(&mut self, m: &SideRow, s: &SideRow) {
+            self.in_j[0].push(m.law.energy_in_j);
+            self.in_j[1].push(s.law.energy_in_j);
+            let carried = |side: usize, r: &SideRow| match r.remote_seq {
+                // The sample sent at tick `seq` carries the input energy after tick `seq - 1`.
+                Some(seq) if seq > 0 => self.in_j[side][seq as usize - 1],
+                _ => 0.0,
+            };
+            self.rows.push([
+                (m.law.port_work_j, carried(1, m), m.law.wave_used_j),
+                (s.law.port_work_j, carried(0, s), s.law.wave_used_j),
+            ]);
+        }
+    }
+    let mut audit = Audit {
+        in_j: [Vec::new(), Vec::new()],
+        rows: Vec::new(),
+    };
+    let end = common::sim::simulate_audited(sc, &mut audit).expect("finite");
+    let ports = end.ports.expect("the sampled model observes");
+    let e0 = [ports[0].initial_j, ports[1].initial_j];
+    let mut worst = f64::NEG_INFINITY;
+    for r in &audit.rows {
+        for (side, &(received, carried, let_out)) in r.iter().enumerate() {
+            let allowed = match sc.coupling {
+                common::coupling::CouplingLaw::Tdpa { .. } => e0[side] + carried,
+                common::coupling::CouplingLaw::Wave { .. } => let_out,
+                _ => f64::INFINITY,
+            };
+            worst = worst.max(received - allowed);
+        }
+        worst = worst.max(r[0].0 + r[1].0 - (e0[0] + e0[1]));
+    }
+    worst
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// `tdpa` and `wave` over delay profiles, jitter, loss and reordering: the energy the arms
+    /// physically receive through the coupling never exceeds what the observers (`tdpa`) or
+    /// the wave budget allow, nor, both arms together, what the network held at the start.
+    #[test]
+    fn the_arms_physically_receive_no_more_than_the_laws_allow(
+        sets in channel_sets(),
+        law in prop_oneof![Just("tdpa"), Just("wave")],
+    ) {
+        let mut sets = sets;
+        sets.push(format!("coupling.law=\"{law}\""));
+        if law == "wave" {
+            // The wave channel alone: its position term is not passive (below).
+            sets.push("coupling.wave_drift_gain_1_s=0.0".into());
+        }
+        let excess = physical_excess_j(&scenario(3.0, &sets));
+        prop_assert!(excess <= PHYSICAL_SLACK_J, "{law}: {excess} J over with {sets:?}");
+    }
+}
+
+/// RK4's work against the observers' one-sided sums: the slack of the physical audit, J.
+const PHYSICAL_SLACK_J: f64 = 1e-9;
+
+/// The case of issue 30 (the lunar-rover preset, Km 150, Ks 300, the slave's gravity known,
+/// 120 s): with its observers counting the arms' own damping as network energy, `tdpa` let the
+/// arms receive what the dampers had taken (a limit cycle of 0.29 m); counted through the
+/// port only, what the arms physically receive stays within what the observers allow over
+/// the whole run, jitter and bursty loss included.
+#[test]
+fn tdpa_on_the_lunar_rover_with_stiff_gains_gives_the_arms_no_more_than_it_allows() {
+    let sets = [
+        "coupling.law=\"tdpa\"",
+        "master.controller.k=150.0",
+        "slave.controller.k=300.0",
+        "slave.controller.gravity=\"known\"",
+        "run.duration_s=120.0",
+        "run.log_every=1",
+    ]
+    .map(String::from);
+    let sc = Scenario::from_toml_str(common::scenario::link_preset("lunar-rover").unwrap(), &sets)
+        .unwrap();
+    let excess = physical_excess_j(&sc);
+    println!("tdpa, lunar rover, stiff: largest excess {excess} J");
+    assert!(excess <= PHYSICAL_SLACK_J, "{excess} J over");
+}
+
+/// The wave law's position term is where its passivity ends: on the start's 0.6 m offset of
+/// the paper scenario with no delay, the wave channel alone (`lambda = 0`) gives the arms
+/// nothing it did not receive, while the drift term (the default `lambda`) gives them energy
+/// no wave carried: the audit sees it (it is not true by construction), and the guide's
+/// finding on long links quotes these figures.
+#[test]
+fn the_wave_laws_position_term_gives_the_arms_energy_the_waves_did_not_carry() {
+    let run = |lambda: Option<f64>, preset: &str| {
+        let mut sets = vec![
+            "coupling.law=\"wave\"".to_string(),
+            "run.log_every=1".to_string(),
+        ];
+        if let Some(l) = lambda {
+            sets.push(format!("coupling.wave_drift_gain_1_s={l:?}"));
+        }
+        let toml = match preset {
+            "paper" => common::scenario::PAPER_TOML,
+            p => common::scenario::link_preset(p).unwrap(),
+        };
+        physical_excess_j(&Scenario::from_toml_str(toml, &sets).unwrap())
+    };
+    for preset in ["paper", "ets-vii", "lunar-rover"] {
+        let (alone, with_drift) = (run(Some(0.0), preset), run(None, preset));
+        println!("wave on {preset}: excess without the drift term {alone:.3e} J, with it {with_drift:.3} J");
+        assert!(alone <= PHYSICAL_SLACK_J, "{preset}: {alone} J");
+        assert!(with_drift > 0.01, "{preset}: {with_drift} J");
     }
 }

@@ -1,8 +1,10 @@
 //! The verdict on what the arms physically do after the input (`stability.motion`), on the
 //! two cases where the old 5 s envelope test was wrong both ways: on the lunar-rover preset
 //! with stiff gains (Km 150, Ks 300, the slave's gravity known, 120 s), `tdpa` keeps both arms
-//! swinging long after the operator lets go (the old test called it stable) and `wave` creeps
-//! in and comes to rest by 240 s (the old test called it not stable).
+//! swinging long after the operator lets go (the old test called it stable; a limit cycle of
+//! 0.29 m at 4.0 s until its observers stopped counting the arms' own damping as network
+//! energy, issue 30: now at rest) and `wave` creeps in and comes to rest by 240 s (the old
+//! test called it not stable).
 
 use common::metrics::motion::MotionClass;
 use common::scenario::{link_preset, Scenario};
@@ -25,12 +27,11 @@ fn lunar_rover_stiff(law: &str, duration_s: f64) -> common::metrics::motion::Mot
 }
 
 #[test]
-fn tdpa_on_the_lunar_rover_with_stiff_gains_is_a_limit_cycle() {
+fn tdpa_on_the_lunar_rover_with_stiff_gains_comes_to_rest() {
+    // Before the mend of its observers: `Sustained`, amplitude 0.29 m, period 4.0 s, the RMS
+    // speed of the six 16.8 s windows 0.21-0.34 m/s. Now at rest within the first window.
     let m = lunar_rover_stiff("tdpa", 120.0);
-    assert_eq!(m.class, MotionClass::Sustained, "{m:?}");
-    // Measured: 0.29 m amplitude, the RMS speed of the six 16.8 s windows 0.21-0.34 m/s.
-    assert!(m.amplitude_m.unwrap() > 0.1, "{m:?}");
-    assert!(m.windows.iter().all(|w| w.rms_speed_m_s > 0.1), "{m:?}");
+    assert_eq!(m.class, MotionClass::AtRest, "{m:?}");
 }
 
 #[test]

@@ -256,6 +256,8 @@ impl ArmRow {
                 energy_out_j: self.energy_out_j,
                 energy_observed_j: self.energy_observed_j,
                 pc_damping_n_s_m: self.pc_damping_n_s_m,
+                // Not logged: only an audited offline run measures it.
+                port_work_j: 0.0,
             },
         }
     }

@@ -47,7 +47,8 @@ pub struct ArmState {
     pub wave_used_j: f64,
     /// The passivity observer's energy in through the port so far, J.
     pub energy_in_j: f64,
-    /// Its energy out through the port so far, net of `tdpa`'s controller, J.
+    /// Its energy out through the port so far, net of `tdpa`'s controller and
+    /// of the port's store at the start, J.
     pub energy_out_j: f64,
     /// The observed energy (after `tdpa`'s controller), J.
     pub energy_observed_j: f64,

@@ -4,14 +4,18 @@
 //! Ports (every law, the sampled model and distributed runs): each arm's passivity observer
 //! counts the energy that enters the network (controllers and channel) through its port and
 //! the energy that leaves through it; its observed energy is the other port's input energy, as
-//! its samples carried it, minus its own output (plus what `tdpa`'s controller dissipated).
+//! its samples carried it, minus its own output (plus what `tdpa`'s controller dissipated,
+//! plus the energy its spring stored at the start). The force counted is the law's force
+//! through the network ([`crate::coupling::port_force`]): a side's own damping `-b x'` is a
+//! damper on its arm, not network energy.
 //! `observed_min_j` is the smallest value over every tick: 0 for `tdpa` (its controller keeps
 //! it non-negative), negative for a law that lets out energy it has not been given.
 //!
 //! Channel, per direction: for `wave`, the energy of the waves the sender put in against the
 //! energy the receiver let out (what the channel stores, never negative); for the other laws,
 //! the sender's input energy against the receiver's output energy net of what its passivity
-//! controller dissipated (`tdpa`; the flow the observers compare). `stored_min_j` is the
+//! controller dissipated (`tdpa`) and of its spring's store at the start (the flow the
+//! observers compare). `stored_min_j` is the
 //! smallest of their difference over the logged rows: never below the receiving port's
 //! observed energy, so never negative under `tdpa`.
 
@@ -31,6 +35,10 @@ pub struct PortFigures {
     pub observed_min_j: f64,
     /// Energy `tdpa`'s controller dissipated, J.
     pub pc_dissipated_j: f64,
+    /// The energy the port's spring stored at the start (the start's offset), which the
+    /// observer counts as the network's own, J.
+    #[serde(default)]
+    pub initial_j: f64,
     /// Ticks at which it acted.
     pub pc_active_ticks: u64,
     /// Energy of the waves sent, J (`wave`).
@@ -48,6 +56,7 @@ impl From<PortEnergy> for PortFigures {
             energy_out_j: e.observer.out_j,
             observed_min_j: e.observer.observed_min_j,
             pc_dissipated_j: e.observer.pc_j,
+            initial_j: e.observer.initial_j,
             pc_active_ticks: e.observer.pc_ticks,
             wave_sent_j: e.wave_sent_j,
             wave_received_j: e.budget.received_j,
