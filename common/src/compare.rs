@@ -33,6 +33,13 @@ pub const DEFAULT_LAWS: &[LawName] = &[
 /// The name of the lab link.
 pub const LAB_LINK: &str = "lab";
 
+/// The least the hand must move the master, RMS speed over the input of the `free` task
+/// (`metrics::task::TaskFigures::input_speed_rms_m_s`), m/s: `teleop compare --tune`'s
+/// constraint, the same for every law. Free-motion error alone rewards ever stiffer springs
+/// and dampers: a master the coupling holds still tracks its slave perfectly while the
+/// operator pushes in vain.
+pub const MIN_INPUT_SPEED_M_S: f64 = 0.05;
+
 /// The lab link: a cable, 5 ms each way, nothing lost.
 const LAB_LINK_TOML: &str = r#"
 [delay.master_to_slave]
@@ -60,6 +67,95 @@ pub struct Gains {
     pub k_s: f64,
     /// `Bs`.
     pub b_s: f64,
+    /// The law's own parameters, where a cell sets them (`None`: the law's default).
+    pub law: LawParams,
+}
+
+/// A law's own parameters (`[coupling]`), each `None` where the law's default applies.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LawParams {
+    /// `nuno-pd`'s `d`, `coupling.velocity_gain_n_s_m`, N s/m.
+    pub d_n_s_m: Option<f64>,
+    /// `wave`'s `b_w`, `coupling.wave_impedance_n_s_m`, N s/m.
+    pub b_w_n_s_m: Option<f64>,
+    /// `wave`'s `lambda`, `coupling.wave_drift_gain_1_s`, 1/s.
+    pub lambda_1_s: Option<f64>,
+}
+
+/// The two gains `teleop compare --tune` searches for a law, and that its landscape shows:
+/// the springs' and the dampers' scale for `paper` and `tdpa`, the springs' and `d` for
+/// `nuno-pd`, `b_w` and `lambda` for `wave` (which uses no spring), each as a factor of the
+/// default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TuneAxes {
+    /// Springs `k` and dampers `b`.
+    SpringsDampers,
+    /// Springs `k` and `nuno-pd`'s `d`.
+    SpringsD,
+    /// `wave`'s `b_w` and `lambda`.
+    ImpedanceDrift,
+}
+
+impl TuneAxes {
+    /// The axes of `law`.
+    pub fn of(law: LawName) -> TuneAxes {
+        match law {
+            LawName::Paper | LawName::Tdpa => TuneAxes::SpringsDampers,
+            LawName::NunoPd => TuneAxes::SpringsD,
+            LawName::Wave => TuneAxes::ImpedanceDrift,
+        }
+    }
+
+    /// The two axes' names, for tables and figures.
+    pub fn names(self) -> [&'static str; 2] {
+        match self {
+            TuneAxes::SpringsDampers => ["springs k", "dampers b"],
+            TuneAxes::SpringsD => ["springs k", "d"],
+            TuneAxes::ImpedanceDrift => ["b_w", "lambda"],
+        }
+    }
+
+    /// `base` (with the law's resolved defaults `defaults` filled in) with its two searched
+    /// gains multiplied by `f[0]` and `f[1]`.
+    pub fn apply(self, base: Gains, defaults: LawParams, f: [f64; 2]) -> Gains {
+        let mut g = base;
+        match self {
+            TuneAxes::SpringsDampers => return base.scaled(f[0], f[1]),
+            TuneAxes::SpringsD => {
+                g = base.scaled(f[0], 1.0);
+                g.law.d_n_s_m = defaults.d_n_s_m.map(|d| d * f[1]);
+            }
+            TuneAxes::ImpedanceDrift => {
+                g.law.b_w_n_s_m = defaults.b_w_n_s_m.map(|v| v * f[0]);
+                g.law.lambda_1_s = defaults.lambda_1_s.map(|v| v * f[1]);
+            }
+        }
+        g
+    }
+}
+
+impl LawParams {
+    /// The parameters `sc`'s law resolved to (its defaults filled in).
+    pub fn of(sc: &Scenario) -> LawParams {
+        use crate::coupling::CouplingLaw;
+        match sc.coupling {
+            CouplingLaw::NunoPd {
+                velocity_gain_n_s_m,
+            } => LawParams {
+                d_n_s_m: Some(velocity_gain_n_s_m),
+                ..LawParams::default()
+            },
+            CouplingLaw::Wave {
+                impedance_n_s_m,
+                drift_gain_1_s,
+            } => LawParams {
+                b_w_n_s_m: Some(impedance_n_s_m),
+                lambda_1_s: Some(drift_gain_1_s),
+                ..LawParams::default()
+            },
+            _ => LawParams::default(),
+        }
+    }
 }
 
 impl Gains {
@@ -69,6 +165,11 @@ impl Gains {
         b_m: 40.0,
         k_s: 40.0,
         b_s: 60.0,
+        law: LawParams {
+            d_n_s_m: None,
+            b_w_n_s_m: None,
+            lambda_1_s: None,
+        },
     };
 
     /// The gains a scenario's controllers use.
@@ -78,6 +179,7 @@ impl Gains {
             b_m: sc.master.controller.b,
             k_s: sc.slave.controller.k,
             b_s: sc.slave.controller.b,
+            law: LawParams::default(),
         }
     }
 
@@ -88,17 +190,29 @@ impl Gains {
             b_m: self.b_m * b,
             k_s: self.k_s * k,
             b_s: self.b_s * b,
+            law: self.law,
         }
     }
 
     /// The `--set`s that put these gains in a scenario.
-    fn sets(&self) -> [String; 4] {
-        [
+    fn sets(&self) -> Vec<String> {
+        let mut v = vec![
             format!("master.controller.k={:?}", self.k_m),
             format!("master.controller.b={:?}", self.b_m),
             format!("slave.controller.k={:?}", self.k_s),
             format!("slave.controller.b={:?}", self.b_s),
-        ]
+        ];
+        let l = &self.law;
+        for (key, value) in [
+            ("velocity_gain_n_s_m", l.d_n_s_m),
+            ("wave_impedance_n_s_m", l.b_w_n_s_m),
+            ("wave_drift_gain_1_s", l.lambda_1_s),
+        ] {
+            if let Some(x) = value {
+                v.push(format!("coupling.{key}={x:?}"));
+            }
+        }
+        v
     }
 }
 
@@ -151,6 +265,7 @@ pub fn default_gains(law: LawName, class: LinkClass) -> Gains {
             b_m: 60.0,
             k_s: 20.0,
             b_s: 80.0,
+            law: LawParams::default(),
         },
         _ => Gains::PAPER,
     }

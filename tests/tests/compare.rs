@@ -44,6 +44,7 @@ fn assert_row_is_the_summary(row: &HashMap<String, String>, s: &serde_json::Valu
         ("final_error_m", Some(hypot(&s["tracking"]["final_m"]))),
         ("max_error_m", f(&s["tracking"]["max_m"])),
         ("drift_m", f(&s["task"]["drift_m"])),
+        ("input_speed_m_s", f(&s["task"]["input_speed_rms_m_s"])),
         (
             "force_rms_n",
             contact

@@ -39,6 +39,12 @@ pub struct TaskFigures {
     /// The time from `last_input_s` until both arms stay slower than 1 cm/s to the end of the
     /// run, s. `None` if they do not come to rest (or the input never ends).
     pub settle_s: Option<f64>,
+    /// The master's RMS speed over the input (`t < last_input_s`), m/s: how freely the
+    /// operator moves the handle. A coupling stiff or damped enough to hold the master still
+    /// tracks its slave perfectly while the hand pushes in vain; `teleop compare --tune`
+    /// refuses gains that leave the hand less than `common::compare::MIN_INPUT_SPEED_M_S`.
+    #[serde(default)]
+    pub input_speed_rms_m_s: Option<f64>,
 }
 
 /// [`TaskFigures`] one row at a time.
@@ -51,6 +57,8 @@ pub struct TaskStream {
     drift_n: usize,
     fd_sum: f64,
     dd_sum: f64,
+    v_m_sq_sum: f64,
+    input_rows: usize,
     /// The last row at or after `last_input_s` at which an arm was moving.
     moving_at_s: Option<f64>,
     last_t_s: f64,
@@ -68,6 +76,8 @@ impl TaskStream {
             drift_n: 0,
             fd_sum: 0.0,
             dd_sum: 0.0,
+            v_m_sq_sum: 0.0,
+            input_rows: 0,
             moving_at_s: None,
             last_t_s: 0.0,
             rows: 0,
@@ -78,6 +88,10 @@ impl TaskStream {
     pub fn push(&mut self, r: &TrajectoryRow) {
         self.rows += 1;
         self.last_t_s = r.t_s;
+        if self.last_input_s.is_none_or(|t0| r.t_s < t0) {
+            self.v_m_sq_sum += r.v_m.norm_squared();
+            self.input_rows += 1;
+        }
         // The row at exactly duration - 1 s is in the window (as the 5 s window's rule).
         if r.t_s >= self.drift_from_s - 1e-9 {
             self.drift_sum += r.x_m - r.x_s;
@@ -108,6 +122,8 @@ impl TaskStream {
             drift_m: (in_free_space && self.drift_n > 0)
                 .then(|| (self.drift_sum / self.drift_n as f64).norm()),
             displayed_stiffness_n_m: (self.dd_sum > 0.0).then(|| self.fd_sum / self.dd_sum),
+            input_speed_rms_m_s: (self.input_rows > 0)
+                .then(|| (self.v_m_sq_sum / self.input_rows as f64).sqrt()),
             last_input_s: self.last_input_s,
             settle_s: self.last_input_s.and_then(|t0| match self.moving_at_s {
                 None => Some(0.0),

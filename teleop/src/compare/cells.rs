@@ -121,6 +121,9 @@ pub struct Row {
     pub drift_m: Option<f64>,
     /// RMS of `|F_m(t) - F_e(t - Ts(t))|`, N (contact).
     pub force_rms_n: Option<f64>,
+    /// The master's RMS speed over the input, m/s (how freely the hand moves it: what
+    /// `--tune` bounds from below).
+    pub input_speed_m_s: Option<f64>,
     /// Largest `|F_e|`, N (contact).
     pub peak_contact_force_n: Option<f64>,
     /// Deepest penetration into the wall, m (contact).
@@ -167,6 +170,7 @@ impl Row {
             max_error_m: m.map(|m| m.tracking.max_m),
             drift_m: m.and_then(|m| m.task.drift_m),
             force_rms_n: contact.map(|c| c.force_tracking_rms_n),
+            input_speed_m_s: m.and_then(|m| m.task.input_speed_rms_m_s),
             peak_contact_force_n: contact.map(|c| c.stats.peak_force_n),
             penetration_m: contact.map(|c| c.stats.max_penetration_m),
             displayed_stiffness_n_m: m.and_then(|m| m.task.displayed_stiffness_n_m),

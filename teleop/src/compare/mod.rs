@@ -6,6 +6,7 @@
 //! matrix itself (tasks, links, gains) is `common::compare`.
 
 mod cells;
+mod landscape;
 mod pool;
 mod report;
 mod shard;
@@ -390,8 +391,8 @@ fn link_file(path: &Path) -> Result<Link> {
     Link::from_toml(&name, &resolved).map_err(|e| bad(e.to_string()).into())
 }
 
-/// Gains per `(law, link)`, with whether `--tune` chose them.
-pub type GainTable = BTreeMap<(String, String), (matrix::Gains, Option<common::tune::Optimum>)>;
+/// Gains per `(law, link)`, with what `--tune` found if it chose them.
+pub type GainTable = BTreeMap<(String, String), (matrix::Gains, Option<tune::Tuned>)>;
 
 /// Every cell, in matrix order: task, link, law, seed.
 fn build_cells(axes: &Axes, gains: &GainTable) -> Result<Vec<Cell>> {
@@ -399,7 +400,7 @@ fn build_cells(axes: &Axes, gains: &GainTable) -> Result<Vec<Cell>> {
     for task in &axes.tasks {
         for link in &axes.links {
             for &law in &axes.laws {
-                let (g, _) = gains[&(law_name(law).to_string(), link.name.clone())];
+                let g = gains[&(law_name(law).to_string(), link.name.clone())].0;
                 for &seed in &axes.seeds {
                     cells.push(
                         Cell::new(law, link, *task, seed, g, &axes.sets).map_err(|e| {

@@ -6,7 +6,7 @@ use super::cells::Row;
 use super::{Axes, GainTable};
 use crate::report::{self, Figure, HeatMap, Kind, Panel, Series};
 use anyhow::Result;
-use common::compare::{law_name, Link, LinkClass};
+use common::compare::{law_name, Gains, Link, LinkClass};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -204,7 +204,7 @@ fn curves(axes: &Axes, gains: &GainTable, link: &Link) -> Result<Figure> {
     ];
     let mut series = Vec::new();
     for (i, &law) in axes.laws.iter().enumerate() {
-        let (g, _) = gains[&(law_name(law).to_string(), link.name.clone())];
+        let g = gains[&(law_name(law).to_string(), link.name.clone())].0;
         let cell = super::cells::Cell::new(law, link, free, axes.seeds[0], g, &axes.sets)?;
         let pts = match common::sim::simulate(&cell.scenario, common::sim::DelayModel::Sampled) {
             Ok(out) => out
@@ -377,6 +377,15 @@ fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
                     axes,
                     rows,
                     task,
+                    "the master's RMS speed under the hand, over the input (mm/s; `--tune` keeps it at `common::compare::MIN_INPUT_SPEED_M_S` or more)",
+                    1e3,
+                    &|r| r.input_speed_m_s,
+                );
+                table(
+                    out,
+                    axes,
+                    rows,
+                    task,
                     "time from the last input to both arms at rest (s; `-`: never)",
                     1.0,
                     &|r| r.settle_s,
@@ -397,7 +406,7 @@ fn task_sections(out: &mut String, axes: &Axes, rows: &[Row]) {
 
 /// The gains each law used on each link.
 fn gains_section(out: &mut String, axes: &Axes, gains: &GainTable) {
-    out.push_str("\n## Gains\n\nPer law and link, `Km Bm Ks Bs` (N/m, N s/m); `tuned`: the optimum `--tune` found (the springs' and the dampers' scale factors searched from 1/8 to 8 times the defaults on a refined log grid, the box widened once if the best lay on a side; `at the bound`: it still did, so the optimum may lie beyond), else the documented default for the link's class (`common::compare::default_gains`).\n\n| law |");
+    out.push_str("\n## Gains\n\nPer law and link, `Km Bm Ks Bs` (N/m, N s/m); then the law's own parameters where `--tune` set them; `tuned`: the optimum `--tune` found (each law's two main gains, `common::compare::TuneAxes`, searched from 1/8 to 8 times their defaults on a refined log grid, the box widened once if the best lay on a side; `at the bound`: it still did, so the optimum may lie beyond; the objective: free-motion RMS error among the runs that come to rest with the master moving at `common::compare::MIN_INPUT_SPEED_M_S` or more under the hand), else the documented default for the link's class (`common::compare::default_gains`).\n\n| law |");
     for l in &axes.links {
         let _ = write!(out, " {} ({}) |", l.name, l.class().name());
     }
@@ -409,23 +418,39 @@ fn gains_section(out: &mut String, axes: &Axes, gains: &GainTable) {
     for &law in &axes.laws {
         let _ = write!(out, "| {} |", law_name(law));
         for l in &axes.links {
-            let (g, tuned) = gains[&(law_name(law).to_string(), l.name.clone())];
+            let (g, tuned) = &gains[&(law_name(law).to_string(), l.name.clone())];
             let _ = write!(
                 out,
-                " {} {} {} {}{} |",
-                g.k_m,
-                g.b_m,
-                g.k_s,
-                g.b_s,
+                " {} {} {} {}{}{} |",
+                fmt(g.k_m),
+                fmt(g.b_m),
+                fmt(g.k_s),
+                fmt(g.b_s),
+                law_params(g),
                 match tuned {
                     None => "",
-                    Some(o) if o.at_bound => " tuned, at the bound",
+                    Some(t) if t.optimum.at_bound => " tuned, at the bound",
                     Some(_) => " tuned",
                 }
             );
         }
         out.push('\n');
     }
+}
+
+/// A law's own parameters where the gains set them (`--tune`): ` d 12.5`, ` b_w 3 lambda 0.1`.
+fn law_params(g: &Gains) -> String {
+    let mut s = String::new();
+    for (name, v) in [
+        ("d", g.law.d_n_s_m),
+        ("b_w", g.law.b_w_n_s_m),
+        ("lambda", g.law.lambda_1_s),
+    ] {
+        if let Some(v) = v {
+            let _ = write!(s, ", {name} {}", fmt(v));
+        }
+    }
+    s
 }
 
 /// The heat maps and the curves, into `dir/plots/`.
@@ -478,5 +503,5 @@ fn figures(
         report::write_figure(&plots, &fig)?;
         out.push_str("![tracking-curves](plots/tracking-curves.png)\n");
     }
-    Ok(())
+    super::landscape::write(&plots, out, axes, gains)
 }
