@@ -384,7 +384,8 @@ impl ArmLoop {
             if observer.budget_j() + e < 0.0 {
                 let f_port = self.arm.controller.port_force(&self.frame, input);
                 *observed = observer.cut_whole(f_port, self.frame.xd_m_s, self.dt_s);
-                input.f_hold_n = observed.f_pc_n;
+                // The spring anchored where the arm starts the step: no force at `x0`.
+                input.remote.x_m = self.frame.x_m;
                 next = self.step_once(t, decoupled, input);
                 e = energy(&next, input);
             }
@@ -480,7 +481,13 @@ impl ArmLoop {
             self.dt_s,
             control,
         );
-        input.f_hold_n = observed.f_pc_n;
+        // The share taken back is the spring's reference moved toward the arm by `f_pc / k`
+        // (the same force at `x0`, `-k (x - r) + f_pc`, as a spring): everything that reads
+        // the remote position over the step, the slave's adaptation law included, reads the
+        // reference the spring pulls toward.
+        if observed.f_pc_n != Vec2::zeros() {
+            input.remote.x_m += observed.f_pc_n / self.arm.controller.k;
+        }
         observed
     }
 

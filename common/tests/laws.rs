@@ -131,9 +131,11 @@ fn without_its_controller_the_observed_energy_goes_negative() {
 
 /// With no delay (and the slave's gravity known) every law tracks: the master and the slave
 /// come together once the operator lets go at 10 s, and are at rest or settling. Measured over
-/// 20 s (sampled model, the paper's arms and gains; the test runs 30 s): RMS error over the last 5 s paper 1.95 mm, nuno-pd 4.93, wave 0.0003, tdpa 4.75;
-/// final error 0.031, 0.87, 0.0001, 0.57 mm. The bounds, 10 mm and 2 mm, are twice the worst;
-/// a law with a sign wrong or a term missing drifts away or oscillates by far more.
+/// 30 s (sampled model, the paper's arms and gains): RMS error over the last 5 s paper
+/// 0.0045 mm, nuno-pd 0.26, wave 0.0000, tdpa 0.0045; final error 0.0005, 0.13, 0.0000, 0.0005
+/// mm (over 20 s they were 1.95, 4.93, 0.0003 and 4.75 mm). The bounds, 10 mm and 2 mm, are
+/// those of the 20 s measurement's twice the worst; a law with a sign wrong or a term missing
+/// drifts away or oscillates by far more.
 #[test]
 fn with_no_delay_every_law_tracks() {
     for law in ["paper", "nuno-pd", "wave", "tdpa"] {
@@ -173,9 +175,8 @@ fn with_no_delay_every_law_tracks() {
 /// `k = 200 N/m, b = 40 N s/m` on both sides, the paper's law whirls (measured: peak speed over
 /// the last 5 s 2.56 m/s, its envelope growing at 0.020 1/s after the input), `wave` settles
 /// (0.046 m/s, decaying at 0.033 1/s; it does not use `k`: its position term is the drift
-/// gain, which follows the delay), and `tdpa` stays below 1 m/s (0.46 m/s) while its observers
-/// see no deficit, but its motion after the input grows (-0.013 1/s over three 15.3 s
-/// windows; still 0.34 m/s at 120 s, with and without the channel's jitter).
+/// gain, which follows the delay), and `tdpa` settles (0.14 m/s, decaying at 0.024 1/s; it
+/// grew at -0.013 1/s while its observers counted the arms' own damping as network energy).
 #[test]
 fn on_a_long_delay_with_stiff_gains_the_paper_law_whirls_and_the_passive_laws_do_not() {
     let run = |law: &str| {
