@@ -130,9 +130,9 @@ impl Payload {
     }
 }
 
-/// What a controller half uses over one step: the remote sample it holds, the wave it lets
-/// through (after the budget) and a force the law holds over the step (the passivity
-/// controller's).
+/// What a controller half uses over one step: the remote sample it holds (for `tdpa`, its
+/// position moved toward the arm by what the passivity controller takes back) and the wave it
+/// lets through (after the budget).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepInput {
     /// The remote's sample held (in `damp` mode while the link is lost: the arm's own state,
@@ -140,8 +140,6 @@ pub struct StepInput {
     pub remote: Payload,
     /// The wave used over the step (`wave` only), sqrt(W).
     pub wave_in: Vec2,
-    /// A force held over the step (`tdpa`'s damping, from the tick's velocity), N.
-    pub f_hold_n: Vec2,
 }
 
 impl StepInput {
@@ -151,7 +149,6 @@ impl StepInput {
         StepInput {
             remote: Payload::at_rest(x_m),
             wave_in: Vec2::zeros(),
-            f_hold_n: Vec2::zeros(),
         }
     }
 }
@@ -166,9 +163,9 @@ pub enum Port {
 }
 
 /// The coupling force of `law` on a side's end effector at frame `f` (the law's position and
-/// damping terms with the side's gains `k`, `b`), N: the [`port_force`] through the network,
-/// the side's own damping injection `-b x'` and `tdpa`'s passivity controller. The `paper` law
-/// is `-k e - b x'`, written exactly as (8) always was (the same operations in the same order).
+/// damping terms with the side's gains `k`, `b`), N: the [`port_force`] through the network
+/// and the side's own damping injection `-b x'`. The `paper` law is `-k e - b x'`, written
+/// exactly as (8) always was (the same operations in the same order).
 #[inline]
 pub fn coupling_force(
     law: CouplingLaw,
@@ -177,11 +174,7 @@ pub fn coupling_force(
     f: &Frame,
     input: &StepInput,
 ) -> Vec2 {
-    let damped = port_force(law, port, k, f, input) - b * f.xd_m_s;
-    match law {
-        CouplingLaw::Tdpa { .. } => damped + input.f_hold_n,
-        _ => damped,
-    }
+    port_force(law, port, k, f, input) - b * f.xd_m_s
 }
 
 /// The part of the coupling force that goes through the network: what the other side's state
@@ -323,7 +316,8 @@ pub struct Observed {
     pub observed_j: f64,
     /// The damping the controller added over the step, N s/m.
     pub damping_n_s_m: f64,
-    /// The controller's force over the step, N.
+    /// The force the controller takes back at the step's start, N (the tick moves the spring's
+    /// reference by it over `k`).
     pub f_pc_n: Vec2,
 }
 
@@ -355,13 +349,8 @@ impl PortObserver {
         let mut out = Observed::default();
         if !control {
             // An observer alone (every law but `tdpa`) counts the rectangle as it goes.
-            if e >= 0.0 {
-                self.in_j += e;
-            } else {
-                self.out_j -= e;
-            }
+            self.settle(e);
             out.observed_j = self.budget_j();
-            self.observed_min_j = self.observed_min_j.min(out.observed_j);
             return out;
         }
         let budget = self.budget_j();
@@ -410,13 +399,11 @@ impl PortObserver {
 }
 
 /// The energy an arm put into `tdpa`'s network over a step that moved its end effector from
-/// `x0_m` to `x1_m` with the remote position `r_m` and the controller's force `f_pc_n` held,
-/// J (negative: it received energy): the spring's `k (|x1 - r|^2 - |x0 - r|^2) / 2` (exact
-/// along any path: the force is a gradient) less the controller's work `f_pc . (x1 - x0)`.
-/// What [`PortObserver::settle`] takes.
-pub fn tdpa_step_energy(k: f64, (x0_m, x1_m): (Vec2, Vec2), r_m: Vec2, f_pc_n: Vec2) -> f64 {
+/// `x0_m` to `x1_m` with the spring's reference `r_m` held (the remote position, moved by what
+/// the controller took back), J (negative: it received energy): `k (|x1 - r|^2 - |x0 - r|^2)
+/// / 2`, exact along any path (the force is a gradient). What [`PortObserver::settle`] takes.
+pub fn tdpa_step_energy(k: f64, (x0_m, x1_m): (Vec2, Vec2), r_m: Vec2) -> f64 {
     0.5 * k * ((x1_m - r_m).norm_squared() - (x0_m - r_m).norm_squared())
-        - f_pc_n.dot(&(x1_m - x0_m))
 }
 
 #[cfg(test)]
@@ -448,7 +435,6 @@ mod tests {
             let input = StepInput {
                 remote: Payload::at_rest(f.x_m),
                 wave_in: w,
-                f_hold_n: Vec2::zeros(),
             };
             // Master: the power into the channel, -F . x' (F on the arm), is (|u|^2 - |v|^2)/2.
             let fm = coupling_force(law, Port::Master, (0.0, 0.0), &f, &input);

@@ -168,9 +168,8 @@ impl ArmSide {
 
     /// [`step_from`](Self::step_from), bit for bit the same state, and the work the network's
     /// forces did on the arm over the step as RK4 integrates it, J: `dt/6 (P1 + 2 P2 + 2 P3 +
-    /// P4)` of the power `(F_port + F_hold) . x'` at the four stages ([`coupling::port_force`]
-    /// and `tdpa`'s held controller force; the arm's own damping `-b x'` is not the
-    /// network's). What the arm physically receives through the coupling, for the audit
+    /// P4)` of the power `F_port . x'` at the four stages ([`coupling::port_force`]; the arm's
+    /// own damping `-b x'` is not the network's). What the arm physically receives through the coupling, for the audit
     /// of the passivity observers.
     ///
     /// [`coupling::port_force`]: crate::coupling::port_force
@@ -198,8 +197,7 @@ impl ArmSide {
         let (mut power, mut stage) = ([0.0; 4], 0);
         let mut measure = |f: &Frame, input: &StepInput| {
             if MEASURE {
-                let f_net = self.controller.port_force(f, input) + input.f_hold_n;
-                power[stage] = f_net.dot(&f.xd_m_s);
+                power[stage] = self.controller.port_force(f, input).dot(&f.xd_m_s);
                 stage += 1;
             }
         };
@@ -294,7 +292,7 @@ impl ArmSide {
 }
 
 /// The inputs that switch the coupling off at frame `f`: the arm's own position and velocity
-/// as the remote's, no wave, no held force (the `damp` hold while the link is lost).
+/// as the remote's, no wave (the `damp` hold while the link is lost).
 #[inline]
 pub fn decoupled(f: &Frame) -> StepInput {
     StepInput {
@@ -304,6 +302,5 @@ pub fn decoupled(f: &Frame) -> StepInput {
             ..Payload::default()
         },
         wave_in: Vec2::zeros(),
-        f_hold_n: Vec2::zeros(),
     }
 }

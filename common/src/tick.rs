@@ -372,12 +372,7 @@ impl ArmLoop {
         if tdpa {
             let k = self.arm.controller.k;
             let energy = |next: &(SideState, Frame, f64), input: &StepInput| {
-                coupling::tdpa_step_energy(
-                    k,
-                    (self.frame.x_m, next.1.x_m),
-                    input.remote.x_m,
-                    input.f_hold_n,
-                )
+                coupling::tdpa_step_energy(k, (self.frame.x_m, next.1.x_m), input.remote.x_m)
             };
             let mut e = energy(&next, input);
             let observer = &self.law.energy.observer;
@@ -420,7 +415,6 @@ impl ArmLoop {
         let mut input = StepInput {
             remote: held.remote,
             wave_in: Vec2::zeros(),
-            f_hold_n: Vec2::zeros(),
         };
         let mut wave_out = Vec2::zeros();
         if let CouplingLaw::Wave { .. } = self.law() {
