@@ -6,7 +6,7 @@ use common::channel::ChannelModel;
 use common::delay::DelayLine;
 use common::scenario::Scenario;
 use common::Side;
-use net::wire::{decode, encode, DeliveryMsg, StateMsg};
+use net::wire::{decode, delivery_frame, StateMsg};
 use runfolder::channel::ChannelRecord;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::{Arc, Condvar, Mutex};
@@ -211,6 +211,7 @@ impl Relay {
         &mut self,
         stream: &str,
         decoded: Result<StateMsg, net::wire::DecodeError>,
+        frame: &[u8],
         arrival_unix_ns: u64,
     ) -> Option<Side> {
         let (msg, from) = match self.admit(stream, decoded, arrival_unix_ns) {
@@ -264,7 +265,7 @@ impl Relay {
             out_key,
             record,
         };
-        self.queue(&msg, from, copies, arrival_unix_ns)
+        self.queue(&msg, frame, from, copies, arrival_unix_ns)
     }
 
     /// End the run at tick `last_tick` (a live session ended early): samples decided from now
@@ -320,6 +321,7 @@ impl Relay {
     fn queue(
         &mut self,
         msg: &StateMsg,
+        frame: &[u8],
         from: Side,
         copies: Copies,
         arrival_unix_ns: u64,
@@ -337,10 +339,8 @@ impl Relay {
                     .saturating_sub(self.lead_ns)
                     .max(arrival_unix_ns)
             };
-            let mut payload = encode(&DeliveryMsg {
-                state: msg.clone(),
-                due_s,
-            });
+            // `frame` decoded as `msg`: forwarded as it came, with its due time.
+            let mut payload = delivery_frame(frame, due_s);
             if corrupted {
                 let bit = (copies.corrupt_bit_draw % (payload.len() as u64 * 8)) as usize;
                 payload[bit / 8] ^= 1 << (bit % 8);
@@ -386,7 +386,7 @@ impl Shared {
         let Ok(mut relay) = self.relay.lock() else {
             return;
         };
-        let new_head = relay.arrive(stream, decoded, arrival_unix_ns);
+        let new_head = relay.arrive(stream, decoded, payload, arrival_unix_ns);
         // Lockstep: even a lost sample moves the other arm's grant on. Real time: only a new
         // head changes when its scheduler must wake (a wake-up is a system call; behind the
         // head, the scheduler will get to it).

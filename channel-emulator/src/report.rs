@@ -8,12 +8,11 @@ use common::Side;
 use net::stats::TimingSeries;
 use runfolder::channel::ChannelRecord;
 use runfolder::emulator::DirectionReport;
-use runfolder::files::CsvWriter;
 use std::path::Path;
 
 /// The `channel.csv` writer and the running figures of each direction.
 pub struct ChannelLog {
-    csv: CsvWriter<ChannelRecord>,
+    csv: runfolder::channel::Writer,
     dirs: [Counts; 2],
     /// Where each final record also goes (`run.mcap`, the live view).
     pub recorder: Option<crate::record::RecordTx>,
@@ -30,7 +29,7 @@ impl ChannelLog {
     /// Create `path` (its header is written with the first row).
     pub fn create(path: &Path) -> Result<ChannelLog> {
         Ok(ChannelLog {
-            csv: CsvWriter::create(path)?,
+            csv: runfolder::channel::Writer::create(path)?,
             dirs: Default::default(),
             recorder: None,
         })

@@ -359,8 +359,11 @@ impl History {
             let w = ((tau_s - t_n) / span).min(1.0);
             return self.at(n) + (x_stage - self.at(n)) * w;
         }
-        let k = ((tau_s / self.dt_s).floor() as usize).min(n - 1);
-        let w = tau_s / self.dt_s - k as f64;
+        // `tau_s > 0`, so truncation is `floor` (a library call on the baseline x86-64
+        // target, which has no rounding instruction).
+        let steps = tau_s / self.dt_s;
+        let k = (steps as usize).min(n - 1);
+        let w = steps - k as f64;
         self.at(k) + (self.at(k + 1) - self.at(k)) * w
     }
 }
@@ -383,12 +386,14 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<SimEnd, NonFinit
         let t = sc.t_s(i);
         check(Side::Master, t, i, &sm)?;
         check(Side::Slave, t, i, &ss)?;
-        let xm = km.forward(sm.q_rad());
-        let xs = ks.forward(ss.q_rad());
+        // The frames of the step's start: its positions go to the histories, and RK4's first
+        // stage is at this state, so it reuses them (bit for bit what it would make again).
+        let fm0 = km.frame(sm.q_rad(), sm.qd_rad_s());
+        let fs0 = ks.frame(ss.q_rad(), ss.qd_rad_s());
+        let (xm, xs) = (fm0.x_m, fs0.x_m);
         if !slave.environment.is_empty() {
-            let f = ks.frame(ss.q_rad(), ss.qd_rad_s());
-            let fe = slave.environment.force_n(f.x_m, f.xd_m_s);
-            contact.tick(&slave.environment, t, sc.dt_s, f.x_m, f.xd_m_s, fe);
+            let fe = slave.environment.force_n(fs0.x_m, fs0.xd_m_s);
+            contact.tick(&slave.environment, t, sc.dt_s, fs0.x_m, fs0.xd_m_s, fe);
         }
         hm.push(xm);
         hs.push(xs);
@@ -423,8 +428,12 @@ fn run_continuous(sc: &Scenario, sink: &mut dyn Sink) -> Result<SimEnd, NonFinit
         let y = rk4::step_indexed(
             |k, t_stage, y: &SVector<f64, 12>| {
                 let v = |i: usize| Vec2::new(y[i], y[i + 1]);
-                let fm = km.frame(v(0), v(2));
-                let fs = ks.frame(v(6), v(8));
+                // Stage index 0 is the first stage alone (the indices are 0, 1, 1, 2).
+                let (fm, fs) = if k == 0 {
+                    (fm0, fs0)
+                } else {
+                    (km.frame(v(0), v(2)), ks.frame(v(6), v(8)))
+                };
                 let rm = hs.read(t_stage - ts[k], t_stage, fs.x_m);
                 let rs = hm.read(t_stage - tm[k], t_stage, fm.x_m);
                 let mut dy = SVector::<f64, 12>::zeros();

@@ -207,11 +207,16 @@ pub fn write_f64(out: &mut String, digits: &mut ryu::Buffer, v: f64) {
         return;
     }
     let s = digits.format_finite(v);
+    // Without an exponent Ryu writes what `Display` does, but for an integer's `.0`.
+    if !s.as_bytes().contains(&b'e') {
+        out.push_str(s.strip_suffix(".0").unwrap_or(s));
+        return;
+    }
     let (s, negative) = match s.strip_prefix('-') {
         Some(rest) => (rest, true),
         None => (s, false),
     };
-    let (mantissa, exp) = match s.split_once(['e', 'E']) {
+    let (mantissa, exp) = match s.split_once('e') {
         Some((m, e)) => (m, e.parse::<i32>().unwrap_or(0)),
         None => (s, 0),
     };
@@ -242,7 +247,8 @@ pub fn write_f64(out: &mut String, digits: &mut ryu::Buffer, v: f64) {
         return;
     }
     let n = ds.len() as i32;
-    let push = |out: &mut String, b: &[u8]| out.extend(b.iter().map(|&c| c as char));
+    // Ryu's digits are ASCII, so always UTF-8.
+    let push = |out: &mut String, b: &[u8]| out.push_str(std::str::from_utf8(b).unwrap_or("?"));
     if point <= 0 {
         out.push_str("0.");
         out.extend(std::iter::repeat_n('0', (-point) as usize));
@@ -275,15 +281,31 @@ fn may_tie(v: f64) -> bool {
     };
     // v = (mantissa >> tz) * 2^(exp + tz) exactly, the first factor odd.
     let exp = exp + mantissa.trailing_zeros() as i32;
-    let magnitude = v.abs().log10().floor() as i32; // 10^magnitude <= |v| < 10^(magnitude+1)
-    let significant = if exp >= 0 {
-        // An integer: its digits.
-        magnitude + 1
-    } else {
-        // A fraction ending at 10^exp (2^-k has k decimal places), from the leading digit.
-        magnitude + 1 - exp
+    let significant = |magnitude: i32| {
+        if exp >= 0 {
+            // An integer: its digits.
+            magnitude + 1
+        } else {
+            // A fraction ending at 10^exp (2^-k has k decimal places), from the leading digit.
+            magnitude + 1 - exp
+        }
     };
-    significant <= 18
+    // 10^magnitude <= |v| < 10^(magnitude+1). The binary exponent brackets it without a
+    // log10 (most of this function's cost, called on every number of the run's CSVs): for
+    // 2^e2 <= |v| < 2^(e2+1), magnitude lies in [floor(e2 log10 2), floor((e2+1) log10 2)],
+    // widened by one each side against the product's rounding.
+    if biased != 0 {
+        let e2 = f64::from(biased - 1023);
+        let lo = (e2 * std::f64::consts::LOG10_2).floor() as i32 - 1;
+        let hi = ((e2 + 1.0) * std::f64::consts::LOG10_2).floor() as i32 + 1;
+        if significant(lo) > 18 {
+            return false;
+        }
+        if significant(hi) <= 18 {
+            return true;
+        }
+    }
+    significant(v.abs().log10().floor() as i32) <= 18
 }
 
 /// Read rows back from `path`, checking the header and every value.
@@ -437,5 +459,31 @@ mod tests {
             let v = m as f64 * 2f64.powi(e - 52);
             prop_assert_eq!(ours(v), v.to_string());
         }
+
+        /// The bracket on the decimal magnitude decides as the log10 it skips would: on any bit
+        /// pattern and on the coarse values where ties live.
+        #[test]
+        fn the_tie_test_agrees_with_its_log10_form(bits in any::<u64>(), m in 0u64..(1 << 53), e in -60i32..80) {
+            for v in [f64::from_bits(bits), m as f64 * 2f64.powi(e - 52)] {
+                if v.is_finite() && v != 0.0 {
+                    prop_assert_eq!(may_tie(v), may_tie_by_log10(v), "{:e}", v);
+                }
+            }
+        }
+    }
+
+    fn may_tie_by_log10(v: f64) -> bool {
+        let bits = v.to_bits();
+        let biased = ((bits >> 52) & 0x7ff) as i32;
+        let mantissa = (bits & ((1u64 << 52) - 1)) | if biased == 0 { 0 } else { 1 << 52 };
+        let exp =
+            if biased == 0 { -1074 } else { biased - 1075 } + mantissa.trailing_zeros() as i32;
+        let magnitude = v.abs().log10().floor() as i32;
+        let significant = if exp >= 0 {
+            magnitude + 1
+        } else {
+            magnitude + 1 - exp
+        };
+        significant <= 18
     }
 }

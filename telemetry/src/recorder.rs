@@ -320,7 +320,13 @@ impl Recorder {
         if let Some(ch) = &t.live {
             Live::log(ch, log_ns, &self.buf);
         }
-        *self.stats.messages.entry(topic.to_string()).or_insert(0) += 1;
+        // Looked up by `&str` first: `entry` would allocate the key's `String` per message.
+        match self.stats.messages.get_mut(topic) {
+            Some(n) => *n += 1,
+            None => {
+                self.stats.messages.insert(topic.to_string(), 1);
+            }
+        }
         self.stats.bytes += self.buf.len() as u64;
         Ok(())
     }

@@ -162,11 +162,7 @@ impl Files {
                 // Created here, off the simulator's thread.
                 let mut trajectory = trajectory::Writer::create(&dir.join("trajectory.csv"), law)?;
                 let mut channel = has_channel
-                    .then(|| {
-                        runfolder::files::CsvWriter::<runfolder::channel::ChannelRecord>::create(
-                            &dir.join("channel.csv"),
-                        )
-                    })
+                    .then(|| runfolder::channel::Writer::create(&dir.join("channel.csv")))
                     .transpose()?;
                 for item in rx {
                     match item {

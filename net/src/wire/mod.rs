@@ -86,6 +86,28 @@ pub trait WireMessage: Serialize + DeserializeOwned {
     fn validate(&self) -> Result<(), DecodeError> {
         Ok(())
     }
+    /// Append the bincode body to `out`; a message sent every tick writes it by hand.
+    fn write_body(&self, out: &mut Vec<u8>) {
+        bincode::serde::encode_into_std_write(self, out, config())
+            .expect("a wire message always encodes into memory");
+    }
+}
+
+/// bincode's variable-length unsigned integer (its `standard()` configuration): one byte up
+/// to 250, else a marker byte and the little-endian `u16`, `u32` or `u64`.
+fn write_varint(out: &mut Vec<u8>, v: u64) {
+    if v <= 250 {
+        out.push(v as u8);
+    } else if v <= u64::from(u16::MAX) {
+        out.push(251);
+        out.extend_from_slice(&(v as u16).to_le_bytes());
+    } else if v <= u64::from(u32::MAX) {
+        out.push(252);
+        out.extend_from_slice(&(v as u32).to_le_bytes());
+    } else {
+        out.push(253);
+        out.extend_from_slice(&v.to_le_bytes());
+    }
 }
 
 /// One arm's state at one tick: what the master and the slave publish, the coupling law's
@@ -154,6 +176,20 @@ impl StateMsg {
 
 impl WireMessage for StateMsg {
     const KIND: u8 = 1;
+    /// By hand, byte for byte what bincode writes (tested): every arm encodes one a tick, and
+    /// bincode's serde path took about 2 300 instructions for it, a third of a lockstep
+    /// tick's on the arm's thread.
+    fn write_body(&self, out: &mut Vec<u8>) {
+        write_varint(out, self.session.len() as u64);
+        out.extend_from_slice(self.session.as_bytes());
+        write_varint(out, self.seq);
+        out.extend_from_slice(&self.t_send_s.to_le_bytes());
+        write_varint(out, self.send_unix_ns);
+        for v in self.x_m.iter().chain(&self.xd_m_s).chain(&self.wave) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&self.energy_in_j.to_le_bytes());
+    }
     fn validate(&self) -> Result<(), DecodeError> {
         let ok = |v: f64| v.is_finite() && v.abs() <= MAX_ABS_VALUE;
         if !(self.t_send_s.is_finite() && self.t_send_s >= 0.0) {
@@ -515,9 +551,30 @@ pub fn seal_as(version: u8, kind: u8, body: &[u8]) -> Vec<u8> {
 
 /// Encode a message.
 pub fn encode<M: WireMessage>(msg: &M) -> Vec<u8> {
-    let body = bincode::serde::encode_to_vec(msg, config())
-        .expect("a wire message always fits the body limit");
-    seal(M::KIND, &body)
+    let mut out = Vec::with_capacity(128);
+    out.extend_from_slice(&[WIRE_VERSION, M::KIND]);
+    msg.write_body(&mut out);
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+/// The frame of the [`DeliveryMsg`] of a [`StateMsg`] frame that [`decode`] accepted, due at
+/// `due_s`: byte for byte `encode(&DeliveryMsg { state, due_s })` for a frame [`encode`] made
+/// (bincode writes a struct as its fields in order and an `f64` as its eight little-endian
+/// bytes; tested), without encoding the sample again. The relay forwards every sample it
+/// receives, and the encoding was a fifth of its receiving thread's instructions.
+pub fn delivery_frame(state_frame: &[u8], due_s: f64) -> Vec<u8> {
+    let body = state_frame
+        .get(2..state_frame.len().saturating_sub(CRC_BYTES))
+        .unwrap_or_default();
+    let mut out = Vec::with_capacity(2 + body.len() + 8 + CRC_BYTES);
+    out.extend_from_slice(&[WIRE_VERSION, DeliveryMsg::KIND]);
+    out.extend_from_slice(body);
+    out.extend_from_slice(&due_s.to_le_bytes());
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
 }
 
 /// Decode and validate a message. The checksum comes first: a frame damaged anywhere, its

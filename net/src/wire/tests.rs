@@ -170,6 +170,27 @@ proptest! {
         prop_assert_eq!(decode::<DeliveryMsg>(&encode(&d)), Ok(d));
     }
 
+    /// The hand-written body of a sample is bincode's, byte for byte, across every width of
+    /// its variable-length integers.
+    #[test]
+    fn a_samples_body_is_bincodes(session in "[a-z0-9-]{0,300}", seq in any::<u64>(), small in 0u64..70_000, send in any::<u64>(), f in proptest::array::uniform8(any::<f64>())) {
+        for (seq, send) in [(seq, send), (small, small), (small << 16, send >> 20)] {
+            let m = StateMsg { session: session.clone(), seq, t_send_s: f[7], send_unix_ns: send, x_m: [f[0], f[1]], xd_m_s: [f[2], f[3]], wave: [f[4], f[5]], energy_in_j: f[6] };
+            let mut ours = Vec::new();
+            m.write_body(&mut ours);
+            prop_assert_eq!(ours, body(&m));
+            prop_assert_eq!(encode(&m), seal(StateMsg::KIND, &body(&m)));
+        }
+    }
+
+    /// The relay's forwarded frame is the delivery's own encoding, byte for byte.
+    #[test]
+    fn a_forwarded_sample_is_the_deliverys_encoding(session in "[a-z0-9-]{0,40}", seq in any::<u64>(), send in any::<u64>(), f in proptest::array::uniform8(any::<f64>()), t in any::<f64>(), due in any::<f64>()) {
+        let state = StateMsg { session, seq, t_send_s: t, send_unix_ns: send, x_m: [f[0], f[1]], xd_m_s: [f[2], f[3]], wave: [f[4], f[5]], energy_in_j: f[6] };
+        let frame = encode(&state);
+        prop_assert_eq!(delivery_frame(&frame, due), encode(&DeliveryMsg { state, due_s: due }));
+    }
+
     /// Flipping any one bit of a valid frame is always caught: a corrupted sample never
     /// reaches an arm (CRC-32 detects every error burst of up to 32 bits).
     #[test]

@@ -67,8 +67,8 @@ fn judge_into(
     let mut judge = Judge {
         run: MergedRows {
             sc,
-            master: Box::new(csv_rows(&dir.join("master.csv"))?),
-            slave: Box::new(csv_rows(&dir.join("slave.csv"))?),
+            master: read_ahead(Box::new(csv_rows(&dir.join("master.csv"))?)),
+            slave: read_ahead(Box::new(csv_rows(&dir.join("slave.csv"))?)),
             rows: 0,
         },
         out: trajectory::Writer::for_scenario(tmp_path, sc)?,
@@ -76,7 +76,7 @@ fn judge_into(
         offline_metrics: MetricsStream::new(sc),
         rows_differing: 0,
         max_deviation_m: 0.0,
-        channel_file: Box::new(csv_rows(&dir.join("channel.csv"))?),
+        channel_file: read_ahead(runfolder::channel::rows(&dir.join("channel.csv"))?),
         channel: ChannelComparison::default(),
         error: None,
     };
@@ -113,6 +113,32 @@ fn judge_into(
         channel_differing,
         first_channel_difference,
     })
+}
+
+/// `rows` parsed on a thread of their own, a bounded read-ahead: the files are parsed on the
+/// other core while this one runs the offline twin (parsing `channel.csv` and the arms' logs
+/// was more than half of the judging's instructions), in memory that does not grow with the
+/// run. Dropping the iterator ends the thread at its next row.
+fn read_ahead<T: Send + 'static>(
+    rows: Box<dyn Iterator<Item = Result<T>> + Send>,
+) -> Box<dyn Iterator<Item = Result<T>>> {
+    const AHEAD: usize = 1024;
+    let (tx, rx) = std::sync::mpsc::sync_channel(AHEAD);
+    let spawned = std::thread::Builder::new()
+        .name("read-ahead".into())
+        .spawn(move || {
+            for row in rows {
+                if tx.send(row).is_err() {
+                    return;
+                }
+            }
+        });
+    match spawned {
+        Ok(_) => Box::new(rx.into_iter()),
+        Err(e) => Box::new(std::iter::once(Err(anyhow::anyhow!(
+            "starting a reader thread: {e}"
+        )))),
+    }
 }
 
 /// The arms' logs joined on their common grid, a row at a time.
