@@ -23,6 +23,8 @@ pub(super) const LOAD_DELAY_S: f64 = 0.5;
 #[derive(Debug, serde::Serialize)]
 pub(super) struct ChannelCase {
     streams: usize,
+    /// Which emulator: `this build` or the baseline's program.
+    emulator: String,
     /// Samples the generator published.
     sent: usize,
     /// Samples that came back.
@@ -50,7 +52,7 @@ pub(super) struct ChannelBenchJson {
 
 /// One case: a channel emulator child process under `n` synthetic 1 kHz streams for
 /// `seconds`, then its own report.
-pub(super) fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
+pub(super) fn load_case(n: usize, seconds: f64, program: &Path) -> Result<LoadResult> {
     // A constant 500 ms delay in both directions: the figures are about the relay, not the
     // profile. It is longer than the relay's lead (0.25 s), so every sample is held and
     // published at its instant `due - lead` (with a delay shorter than the lead it would go
@@ -68,7 +70,7 @@ pub(super) fn load_case(n: usize, seconds: f64) -> Result<LoadResult> {
     let session = run::fresh_session();
     let port = net::session::free_loopback_port(false)?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut emu = Command::new(std::env::current_exe()?)
+    let mut emu = Command::new(program)
         .args([
             "channel-emulator",
             "--session",
@@ -239,27 +241,40 @@ fn emulator_figures(
     Ok(r)
 }
 
-pub(super) fn bench_channel(counts: &[usize], seconds: f64) -> Result<(String, Vec<ChannelCase>)> {
+pub(super) fn bench_channel(
+    counts: &[usize],
+    seconds: f64,
+    baseline: Option<&Path>,
+) -> Result<(String, Vec<ChannelCase>)> {
+    let mut programs = vec![("this build".to_string(), std::env::current_exe()?)];
+    if let Some(b) = baseline {
+        programs.push((super::baseline_name(b)?, b.to_path_buf()));
+    }
     let mut md = String::from("## 4. Channel emulator: accuracy and capacity\n\n");
-    let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread, sharing the two cores with the emulator) publishes N synthetic 1 kHz streams through one emulator process with a {:.0} ms delay and receives them back; the emulator's error is its publication time minus the sample's instant (due time minus the 250 ms lead), the end-to-end error is the generator's arrival time minus that instant. {seconds} s per case.\n", LOAD_DELAY_S * 1e3);
-    let _ = writeln!(md, "| streams | samples/s in | emulator error p50 / p99 / max (us) | end-to-end p50 / p99 / max (us) | delivered | emulator CPU (% of a core) |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let _ = writeln!(md, "Goal: p50 <= 0.2 ms and p99 <= 1 ms at 2 streams; at least 100 streams (100 000 samples/s in, as many out) with p99 <= 1 ms. A load generator (one process, one thread, sharing the two cores with the emulator) publishes N synthetic 1 kHz streams through one emulator process with a {:.0} ms delay and receives them back; the emulator's error is its publication time minus the sample's instant (due time minus the 250 ms lead), the end-to-end error is the generator's arrival time minus that instant. {seconds} s per case; with a baseline (another build's emulator, `--baseline`), the two alternate at each stream count, under the same generator.\n", LOAD_DELAY_S * 1e3);
+    let _ = writeln!(md, "| streams | emulator | samples/s in | emulator error p50 / p99 / max (us) | end-to-end p50 / p99 / max (us) | delivered | emulator CPU (% of a core) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
     let mut cases = Vec::new();
     for &n in counts {
-        match load_case(n, seconds) {
-            Ok(r) => {
-                let _ = writeln!(
+        for (who, program) in &programs {
+            let case = load_case(n, seconds, program);
+            let _ = match &case {
+                Ok(r) => writeln!(
                     md,
-                    "| {n} | {} | {:.0} / {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {} of {}{} | {:.0} |",
+                    "| {n} | {who} | {} | {:.0} / {:.0} / {:.0} | {:.0} / {:.0} / {:.0} | {} of {}{} | {:.0} |",
                     n * 1000,
                     r.emulator.p50, r.emulator.p99, r.emulator.max,
                     r.e2e.p50, r.e2e.p99, r.e2e.max,
                     r.received, r.expected,
                     if r.completed { String::new() } else { format!(" (overloaded: {} still queued when it gave up)", r.pending) },
                     r.emulator_cpu_pct
-                );
-                cases.push(ChannelCase {
+                ),
+                Err(e) => writeln!(md, "| {n} | {who} | {} | failed: {e:#} | | | |", n * 1000),
+            };
+            cases.push(match case {
+                Ok(r) => ChannelCase {
                     streams: n,
+                    emulator: who.clone(),
                     sent: r.expected,
                     delivered: r.received,
                     emulator_error_us: r.emulator,
@@ -268,12 +283,10 @@ pub(super) fn bench_channel(counts: &[usize], seconds: f64) -> Result<(String, V
                     completed: r.completed,
                     pending: r.pending,
                     error: None,
-                });
-            }
-            Err(e) => {
-                let _ = writeln!(md, "| {n} | {} | failed: {e:#} | | | |", n * 1000);
-                cases.push(ChannelCase {
+                },
+                Err(e) => ChannelCase {
                     streams: n,
+                    emulator: who.clone(),
                     sent: 0,
                     delivered: 0,
                     emulator_error_us: Spread::default(),
@@ -282,18 +295,18 @@ pub(super) fn bench_channel(counts: &[usize], seconds: f64) -> Result<(String, V
                     completed: false,
                     pending: 0,
                     error: Some(format!("{e:#}")),
-                });
-            }
+                },
+            });
         }
     }
+    let counts = counts
+        .iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
     let _ = writeln!(
         md,
-        "\nCommand: `teleop bench channel --streams {} --json channel-bench.json`.\n",
-        counts
-            .iter()
-            .map(|c| c.to_string())
-            .collect::<Vec<_>>()
-            .join(",")
+        "\nCommand: `teleop bench channel --streams {counts} --json channel-bench.json [--baseline OTHER_TELEOP]`.\n"
     );
     Ok((md, cases))
 }

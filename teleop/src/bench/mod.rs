@@ -49,7 +49,7 @@ use net::wire::{decode, encode, ClockMode, DeliveryMsg, StateMsg};
 use runfolder::scenario::LoadedScenario;
 use runfolder::timing::{spread, Spread};
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -91,6 +91,10 @@ pub enum Which {
         /// Repetitions per case.
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        /// Another `teleop` program whose `teleop run --clock lockstep` is timed side by side
+        /// with this one's, the runs alternating.
+        #[arg(long, value_name = "BIN")]
+        baseline: Option<PathBuf>,
     },
     /// Channel emulator accuracy and capacity.
     Channel {
@@ -104,6 +108,10 @@ pub enum Which {
         /// us, delivered, sent), to compare from run to run.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
+        /// Another `teleop` program whose channel emulator is measured beside this one's, the
+        /// two alternating at each stream count under the same load generator.
+        #[arg(long, value_name = "BIN")]
+        baseline: Option<PathBuf>,
     },
     /// Tick lateness with and without the live view and a connected client (each case is a
     /// `teleop run`).
@@ -180,6 +188,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// How a `--baseline` program is named in a table, after checking it exists (bad input, exit
+/// 2, if not): its file name only, for where it lies on this machine is nobody's business.
+pub(super) fn baseline_name(bin: &Path) -> Result<String> {
+    if !bin.is_file() {
+        return Err(runfolder::exit::BadInput(format!(
+            "--baseline {}: no such program",
+            bin.display()
+        ))
+        .into());
+    }
+    let file = bin.file_name().unwrap_or(bin.as_os_str());
+    Ok(format!("baseline `{}`", file.to_string_lossy()))
+}
+
 /// Run the benchmark(s) asked for: each section's name and markdown.
 fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
     let bad = |why: String| -> anyhow::Error { runfolder::exit::BadInput(why).into() };
@@ -198,7 +220,9 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             check_seconds(seconds)?;
             vec![("loop", bench_loop(seconds)?)]
         }
-        Which::Lockstep { runs } => vec![("lockstep", bench_lockstep(runs)?)],
+        Which::Lockstep { runs, baseline } => {
+            vec![("lockstep", bench_lockstep(runs, baseline.as_deref())?)]
+        }
         Which::Compare { runs } => vec![("compare", bench_compare(runs)?)],
         Which::Live { seconds, runs } => {
             check_seconds(seconds)?;
@@ -226,6 +250,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             streams,
             seconds,
             json,
+            baseline,
         } => {
             let counts = parse_counts(&streams)?;
             check_seconds(seconds)?;
@@ -233,7 +258,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
                 std::fs::write(path, b"")
                     .map_err(|e| bad(format!("--json {}: {e}", path.display())))?;
             }
-            let (md, cases) = bench_channel(&counts, seconds)?;
+            let (md, cases) = bench_channel(&counts, seconds, baseline.as_deref())?;
             if let Some(path) = &json {
                 runfolder::files::write_json(path, &ChannelBenchJson { seconds, cases })?;
                 println!("wrote {}", path.display());
@@ -244,8 +269,11 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             ("machine", format!("Machine: {}\n", machine())),
             ("sim", bench_sim(50, None)?),
             ("loop", bench_loop(10.0)?),
-            ("lockstep", bench_lockstep(5)?),
-            ("channel", bench_channel(&[2, 10, 50, 100, 200], 5.0)?.0),
+            ("lockstep", bench_lockstep(5, None)?),
+            (
+                "channel",
+                bench_channel(&[2, 10, 50, 100, 200], 5.0, None)?.0,
+            ),
             ("live", bench_live(10.0, 3)?),
             ("pairs", bench_pairs(&[1, 2, 4, 6, 8], 10.0)?),
             ("memory", bench_memory(&[3600.0, 86400.0], &[30.0, 300.0])?),

@@ -8,13 +8,7 @@ use std::path::Path;
 
 pub(super) fn bench_sim(runs: usize, baseline: Option<&Path>) -> Result<String> {
     if let Some(bin) = baseline {
-        if !bin.is_file() {
-            return Err(runfolder::exit::BadInput(format!(
-                "--baseline {}: no such program",
-                bin.display()
-            ))
-            .into());
-        }
+        super::baseline_name(bin)?;
     }
     let sc = Scenario::paper();
     let mut md = String::from("## 1. Offline simulator\n\n");
@@ -169,9 +163,7 @@ fn whole_process(md: &mut String, runs: usize, baseline: Option<&Path>) -> Resul
             "`--no-plots` (CSV, JSON, `run.mcap`)"
         };
         let name = if *who == "baseline" {
-            // The program's name only: where it lies on this machine is nobody's business.
-            let file = bin.file_name().unwrap_or(bin.as_os_str());
-            format!("baseline `{}`", file.to_string_lossy())
+            super::baseline_name(bin)?
         } else {
             who.to_string()
         };
