@@ -223,14 +223,20 @@ impl Relay {
         };
         let sc = &self.sc;
         let root = &self.root;
-        let s = self
-            .streams
-            .entry(Arc::from(stream))
-            .or_insert_with(|| Stream {
-                model: ChannelModel::new(sc, from),
-                out_key: Arc::from(format!("{root}/{stream}/state/delayed")),
-                highest_seq: None,
-            });
+        // Looked up by `&str` first: `entry` would allocate the key for every sample.
+        if !self.streams.contains_key(stream) {
+            self.streams.insert(
+                Arc::from(stream),
+                Stream {
+                    model: ChannelModel::new(sc, from),
+                    out_key: Arc::from(format!("{root}/{stream}/state/delayed")),
+                    highest_seq: None,
+                },
+            );
+        }
+        let Some(s) = self.streams.get_mut(stream) else {
+            return None;
+        };
         s.highest_seq = Some(msg.seq);
         self.last_arrival = std::time::Instant::now();
         self.log.received(from);

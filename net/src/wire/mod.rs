@@ -91,6 +91,64 @@ pub trait WireMessage: Serialize + DeserializeOwned {
         bincode::serde::encode_into_std_write(self, out, config())
             .expect("a wire message always encodes into memory");
     }
+    /// Read a bincode body: the message and the bytes it took, or `None` if the bytes are not
+    /// one. A message received every tick reads it by hand.
+    fn read_body(body: &[u8]) -> Option<(Self, usize)> {
+        bincode::serde::decode_from_slice(body, config()).ok()
+    }
+}
+
+/// A bincode body read by hand, accepting exactly what bincode's `standard()` decoder
+/// accepts for the fields read (tested on arbitrary and damaged bodies).
+struct BodyReader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> BodyReader<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.at.checked_add(n)?;
+        let b = self.bytes.get(self.at..end)?;
+        self.at = end;
+        Some(b)
+    }
+    fn array<const N: usize>(&mut self) -> Option<[u8; N]> {
+        self.take(N)?.try_into().ok()
+    }
+    fn varint(&mut self) -> Option<u64> {
+        Some(match self.array::<1>()?[0] {
+            v @ 0..=250 => u64::from(v),
+            251 => u64::from(u16::from_le_bytes(self.array()?)),
+            252 => u64::from(u32::from_le_bytes(self.array()?)),
+            253 => u64::from_le_bytes(self.array()?),
+            _ => return None,
+        })
+    }
+    fn f64(&mut self) -> Option<f64> {
+        Some(f64::from_le_bytes(self.array()?))
+    }
+    fn pair(&mut self) -> Option<[f64; 2]> {
+        Some([self.f64()?, self.f64()?])
+    }
+    fn string(&mut self) -> Option<String> {
+        let n = usize::try_from(self.varint()?).ok()?;
+        if n > MAX_BODY_BYTES {
+            return None;
+        }
+        String::from_utf8(self.take(n)?.to_vec()).ok()
+    }
+    fn state(&mut self) -> Option<StateMsg> {
+        Some(StateMsg {
+            session: self.string()?,
+            seq: self.varint()?,
+            t_send_s: self.f64()?,
+            send_unix_ns: self.varint()?,
+            x_m: self.pair()?,
+            xd_m_s: self.pair()?,
+            wave: self.pair()?,
+            energy_in_j: self.f64()?,
+        })
+    }
 }
 
 /// bincode's variable-length unsigned integer (its `standard()` configuration): one byte up
@@ -179,6 +237,10 @@ impl WireMessage for StateMsg {
     /// By hand, byte for byte what bincode writes (tested): every arm encodes one a tick, and
     /// bincode's serde path took about 2 300 instructions for it, a third of a lockstep
     /// tick's on the arm's thread.
+    fn read_body(body: &[u8]) -> Option<(Self, usize)> {
+        let mut r = BodyReader { bytes: body, at: 0 };
+        r.state().map(|m| (m, r.at))
+    }
     fn write_body(&self, out: &mut Vec<u8>) {
         write_varint(out, self.session.len() as u64);
         out.extend_from_slice(self.session.as_bytes());
@@ -266,6 +328,13 @@ pub struct DeliveryMsg {
 
 impl WireMessage for DeliveryMsg {
     const KIND: u8 = 3;
+    /// By hand, as bincode reads it (tested): an arm receives one a tick.
+    fn read_body(body: &[u8]) -> Option<(Self, usize)> {
+        let mut r = BodyReader { bytes: body, at: 0 };
+        let state = r.state()?;
+        let due_s = r.f64()?;
+        Some((DeliveryMsg { state, due_s }, r.at))
+    }
     fn validate(&self) -> Result<(), DecodeError> {
         self.state.validate()?;
         if !(self.due_s.is_finite() && self.due_s >= self.state.t_send_s) {
@@ -599,8 +668,7 @@ pub fn decode<M: WireMessage>(bytes: &[u8]) -> Result<M, DecodeError> {
     if kind != M::KIND {
         return Err(DecodeError::Kind(kind, M::KIND));
     }
-    let (msg, used): (M, usize) =
-        bincode::serde::decode_from_slice(body, config()).map_err(|_| DecodeError::Malformed)?;
+    let (msg, used): (M, usize) = M::read_body(body).ok_or(DecodeError::Malformed)?;
     if used != body.len() {
         return Err(DecodeError::TrailingBytes(body.len() - used));
     }

@@ -183,6 +183,24 @@ proptest! {
         }
     }
 
+    /// The hand-written readers accept what bincode accepts, and read the same values, on
+    /// arbitrary bodies and on damaged real ones (a byte changed, cut short, or extended).
+    #[test]
+    fn the_samples_readers_are_bincodes(junk in proptest::collection::vec(any::<u8>(), 0..120), at in any::<usize>(), byte in any::<u8>(), cut in 0usize..120) {
+        let real = body(&DeliveryMsg { state: sample(), due_s: 1.0 });
+        let mut changed = real.clone();
+        let i = at % changed.len();
+        changed[i] = byte;
+        let mut longer = real.clone();
+        longer.extend_from_slice(&junk);
+        for b in [junk.clone(), changed, real[..cut.min(real.len())].to_vec(), longer, real.clone()] {
+            let theirs: Option<(StateMsg, usize)> = bincode::serde::decode_from_slice(&b, config()).ok();
+            prop_assert_eq!(format!("{:?}", StateMsg::read_body(&b)), format!("{theirs:?}"));
+            let theirs: Option<(DeliveryMsg, usize)> = bincode::serde::decode_from_slice(&b, config()).ok();
+            prop_assert_eq!(format!("{:?}", DeliveryMsg::read_body(&b)), format!("{theirs:?}"));
+        }
+    }
+
     /// The relay's forwarded frame is the delivery's own encoding, byte for byte.
     #[test]
     fn a_forwarded_sample_is_the_deliverys_encoding(session in "[a-z0-9-]{0,40}", seq in any::<u64>(), send in any::<u64>(), f in proptest::array::uniform8(any::<f64>()), t in any::<f64>(), due in any::<f64>()) {
