@@ -252,16 +252,18 @@ pub fn rows(
     Ok(Box::new(lines.enumerate().map(move |(i, line)| {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
         parse_row(&line).map_err(|column| {
-            anyhow::anyhow!(
-                "{}: row {}: column `{column}`: not a valid value",
-                path.display(),
-                i + 2
-            )
+            let what = if column.is_empty() {
+                "more columns than its header's 12".to_string()
+            } else {
+                format!("column `{column}`: not a valid value")
+            };
+            anyhow::anyhow!("{}: row {}: {what}", path.display(), i + 2)
         })
     })))
 }
 
-/// One line of `channel.csv` (without its newline); the error is the first bad column.
+/// One line of `channel.csv` (without its newline); the error is the first bad column, or
+/// empty if the row has a column too many.
 fn parse_row(line: &str) -> Result<ChannelRecord, &'static str> {
     // Cut at each comma by hand: `str::split` cost half the row's instructions.
     let mut rest = Some(line);
@@ -317,9 +319,9 @@ fn parse_row(line: &str) -> Result<ChannelRecord, &'static str> {
         published_unix_ns: opt(next("published_unix_ns")?, "published_unix_ns")?,
         error_us: opt(next("error_us")?, "error_us")?,
     };
-    match next("") {
-        Ok(_) => Err("error_us"),
-        Err(_) => Ok(r),
+    match rest {
+        Some(_) => Err(""),
+        None => Ok(r),
     }
 }
 
@@ -388,7 +390,7 @@ mod tests {
             ),
             (
                 "master_to_slave,1,0.001,0.3,0.0,0.301,delivered,,0,5,6,1.5,7",
-                "error_us",
+                "",
             ),
             (
                 "master_to_slave,1,0.001,0.3,0.0,0.301,delivered,,300,5,6,1.5",
