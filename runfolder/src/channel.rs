@@ -305,14 +305,7 @@ fn parse_row(line: &str) -> Result<ChannelRecord, &'static str> {
         nominal_delay_s: num(next("nominal_delay_s")?, "nominal_delay_s")?,
         jitter_s: num(next("jitter_s")?, "jitter_s")?,
         due_s: opt(next("due_s")?, "due_s")?,
-        fate: {
-            let cell = next("fate")?;
-            FATES
-                .iter()
-                .find(|f| f.name() == cell)
-                .copied()
-                .ok_or("fate")?
-        },
+        fate: Fate::from_name(next("fate")?).ok_or("fate")?,
         duplicate_due_s: opt(next("duplicate_due_s")?, "duplicate_due_s")?,
         corrupted: num(next("corrupted")?, "corrupted")?,
         due_unix_ns: opt(next("due_unix_ns")?, "due_unix_ns")?,
@@ -325,32 +318,13 @@ fn parse_row(line: &str) -> Result<ChannelRecord, &'static str> {
     }
 }
 
-/// Every fate, for parsing its name.
-const FATES: [Fate; 7] = [
-    Fate::Delivered,
-    Fate::LostRandom,
-    Fate::LostOutage,
-    Fate::LostQueue,
-    Fate::LostTrace,
-    Fate::Corrupted,
-    Fate::InFlight,
-];
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
     fn fate() -> impl Strategy<Value = Fate> {
-        prop_oneof![
-            Just(Fate::Delivered),
-            Just(Fate::LostRandom),
-            Just(Fate::LostOutage),
-            Just(Fate::LostQueue),
-            Just(Fate::LostTrace),
-            Just(Fate::Corrupted),
-            Just(Fate::InFlight),
-        ]
+        proptest::sample::select(Fate::ALL.to_vec())
     }
 
     fn float() -> impl Strategy<Value = f64> {

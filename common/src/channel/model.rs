@@ -28,6 +28,22 @@ pub enum Fate {
 }
 
 impl Fate {
+    /// Every fate, in the order they are declared.
+    pub const ALL: [Fate; 7] = [
+        Fate::Delivered,
+        Fate::LostRandom,
+        Fate::LostOutage,
+        Fate::LostQueue,
+        Fate::LostTrace,
+        Fate::Corrupted,
+        Fate::InFlight,
+    ];
+
+    /// The fate named `name` in `channel.csv` ([`Fate::name`]), if any.
+    pub fn from_name(name: &str) -> Option<Fate> {
+        Fate::ALL.into_iter().find(|f| f.name() == name)
+    }
+
     /// The name used in `channel.csv`.
     pub fn name(self) -> &'static str {
         match self {

@@ -84,11 +84,8 @@ pub fn delivery_frame(state_frame: &[u8], due_s: f64) -> Vec<u8> {
     let body = state_frame
         .get(2..state_frame.len().saturating_sub(CRC_BYTES))
         .unwrap_or_default();
-    let mut out = Vec::with_capacity(2 + body.len() + 8 + CRC_BYTES);
-    out.extend_from_slice(&[WIRE_VERSION, DeliveryMsg::KIND]);
-    out.extend_from_slice(body);
-    out.extend_from_slice(&due_s.to_le_bytes());
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    out
+    super::frame(WIRE_VERSION, DeliveryMsg::KIND, |out| {
+        out.extend_from_slice(body);
+        out.extend_from_slice(&due_s.to_le_bytes());
+    })
 }

@@ -540,9 +540,14 @@ pub fn seal(kind: u8, body: &[u8]) -> Vec<u8> {
 
 /// [`seal`] with another version byte (what a program of another version would send).
 pub fn seal_as(version: u8, kind: u8, body: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(2 + body.len() + CRC_BYTES);
+    frame(version, kind, |out| out.extend_from_slice(body))
+}
+
+/// The one framing: version and kind bytes, the body `write` appends, its CRC-32.
+fn frame(version: u8, kind: u8, write: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+    let mut out = Vec::with_capacity(128);
     out.extend_from_slice(&[version, kind]);
-    out.extend_from_slice(body);
+    write(&mut out);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     out
@@ -550,12 +555,7 @@ pub fn seal_as(version: u8, kind: u8, body: &[u8]) -> Vec<u8> {
 
 /// Encode a message.
 pub fn encode<M: WireMessage>(msg: &M) -> Vec<u8> {
-    let mut out = Vec::with_capacity(128);
-    out.extend_from_slice(&[WIRE_VERSION, M::KIND]);
-    msg.write_body(&mut out);
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    out
+    frame(WIRE_VERSION, M::KIND, |out| msg.write_body(out))
 }
 
 /// Decode and validate a message. The checksum comes first: a frame damaged anywhere, its
