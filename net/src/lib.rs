@@ -19,6 +19,7 @@ pub mod arm_node;
 pub mod clock;
 pub mod inbox;
 pub mod node;
+pub mod ros2;
 pub mod secure;
 pub mod session;
 pub mod start;

@@ -5,6 +5,7 @@ use crate::clock::SleepStrategy;
 use crate::session::ZenohArgs;
 use crate::wire::ClockMode;
 use anyhow::Result;
+use common::scenario::Ros2Config;
 use runfolder::scenario::ScenarioArgs;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -40,6 +41,11 @@ pub struct NodeArgs {
     /// program), s.
     #[arg(long, default_value_t = 20.0)]
     pub stall_timeout_s: f64,
+    /// Publish this program's side of the run to ROS 2 (rmw_zenoh's conventions, through
+    /// hiroz): the scenario's `[ros2]`, or its defaults (domain 0, namespace `/teleop`,
+    /// 100 Hz) when it has none. A scenario with `[ros2]` turns it on without the flag.
+    #[arg(long)]
+    pub ros2: bool,
 }
 
 /// The channel emulator's flags: the shared ones and its own.
@@ -93,6 +99,27 @@ impl NodeArgs {
             }
         }
         Ok(())
+    }
+
+    /// The run's ROS 2 settings: the scenario's `[ros2]`, or with `--ros2` its defaults
+    /// (exit 2 when they do not fit the scenario's step); `None`: no ROS 2.
+    pub fn ros2(&self, sc: &common::scenario::Scenario) -> Result<Option<Ros2Config>> {
+        let config = match (&sc.ros2, self.ros2) {
+            (Some(c), _) => c.clone(),
+            (None, false) => return Ok(None),
+            (None, true) => common::scenario::RawRos2::default()
+                .validate(sc.dt_s)
+                .map_err(|e| runfolder::exit::BadInput(format!("--ros2: {e}")))?,
+        };
+        if self.zenoh.tls.is_some() {
+            return Err(runfolder::exit::BadInput(
+                "ROS 2 ([ros2] or --ros2) does not run in secure mode (--tls) yet: its topics \
+                 would bypass the access rules"
+                    .into(),
+            )
+            .into());
+        }
+        Ok(Some(config))
     }
 }
 
@@ -167,11 +194,12 @@ pub fn program_main<A: clap::Args + clap::FromArgMatches>(
     }
 }
 
-/// Log to stderr; `RUST_LOG` refines (default: info for our crates, warnings for Zenoh).
+/// Log to stderr; `RUST_LOG` refines (default: info for our crates, warnings for Zenoh and
+/// hiroz).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
-            "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn",
+            "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn,hiroz=warn",
         )
     });
     let _ = tracing_subscriber::fmt()

@@ -159,6 +159,20 @@ pub struct ArmReport {
     /// The live session was ended early (`q`): its last tick.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ended_early_at_tick: Option<u64>,
+    /// The arm's ROS 2 node (`[ros2]` or `--ros2`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<Ros2Report>,
+}
+
+/// `ros2` of `<side>.json`: what the arm's ROS 2 node published.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Ros2Report {
+    /// Ticks published (each as every message of the node).
+    pub published: u64,
+    /// Ticks dropped because the node's queue was full (it never holds the loop up).
+    pub dropped: u64,
+    /// Puts that failed.
+    pub errors: u64,
 }
 
 /// `hand` of `master.json`: what a person's inputs did.

@@ -250,23 +250,13 @@ impl Recorder {
                 info.scenario_toml.as_bytes(),
             )?;
         }
-        let urdf = |side: Side, arm: &common::arm::ArmParams| {
-            common::chain::planar::planar_urdf(&format!("{}/", side.name()), arm)
-        };
-        let descriptions = [
-            urdf(Side::Master, &sc.master.arm),
-            urdf(Side::Slave, &sc.slave.arm),
-        ];
-        let chain = |side: Side, text: &str| {
-            let base = format!("{}/base", side.name());
-            let tip = format!("{}/tip", side.name());
-            common::chain::urdf::chain_from_str(text, &base, &tip)
-                .expect("the planar arm's URDF is a chain")
-        };
-        let chains = [
-            chain(Side::Master, &descriptions[0]),
-            chain(Side::Slave, &descriptions[1]),
-        ];
+        let robot = common::chain::planar::side_robot;
+        let (master, slave) = (
+            robot(Side::Master, &sc.master.arm),
+            robot(Side::Slave, &sc.slave.arm),
+        );
+        let descriptions = [master.0, slave.0];
+        let chains = [master.1, slave.1];
         let mut recorder = Recorder {
             chains,
             mcap,

@@ -4,6 +4,7 @@
 //! publish as each arm's `robot_description`.
 
 use crate::arm::ArmParams;
+use crate::Side;
 
 /// The URDF of `arm`, every link's name prefixed by `prefix` (`"master/"`: `master/base`,
 /// `master/link1`, `master/link2`, `master/tip`).
@@ -42,4 +43,17 @@ pub fn planar_urdf(prefix: &str, arm: &ArmParams) -> String {
         "</robot>\n".to_string(),
     ]
     .concat()
+}
+
+/// `side`'s planar arm as a robot: its URDF (links prefixed `master/` or `slave/`) and the
+/// chain from `<side>/base` to `<side>/tip` (what the MCAP log and the ROS 2 nodes publish).
+pub fn side_robot(side: Side, arm: &ArmParams) -> (String, super::Chain) {
+    let urdf = planar_urdf(&format!("{}/", side.name()), arm);
+    let (base, tip) = (
+        format!("{}/base", side.name()),
+        format!("{}/tip", side.name()),
+    );
+    let chain =
+        super::urdf::chain_from_str(&urdf, &base, &tip).expect("the planar arm's URDF is a chain");
+    (urdf, chain)
 }

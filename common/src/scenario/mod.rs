@@ -14,6 +14,7 @@ mod layer;
 mod overrides;
 mod presets;
 mod raw;
+mod ros2;
 mod validate;
 
 pub use coupling::{
@@ -24,6 +25,7 @@ pub use files::{parse_trace_csv, resolve_files};
 pub use overrides::apply_override;
 pub use presets::{link_preset, LINK_PRESETS};
 pub use raw::*;
+pub use ros2::{check_namespace, RawRos2, Ros2Config, DEFAULT_NAMESPACE, MAX_DOMAIN_ID};
 
 use crate::arm::ArmParams;
 use crate::controller::ControllerHalf;
@@ -175,6 +177,8 @@ pub struct Scenario {
     pub coupling: crate::coupling::CouplingLaw,
     /// Where the operator's target comes from (`live`, `recorded`; the model otherwise).
     pub hand: crate::hand::Hand,
+    /// The arms as ROS 2 nodes (`[ros2]`; `None`: not unless a program's `--ros2` asks).
+    pub ros2: Option<Ros2Config>,
     /// The raw form, for writing the resolved scenario back out.
     pub raw: RawScenario,
 }

@@ -34,6 +34,9 @@ pub struct RawScenario {
         skip_serializing_if = "super::coupling::RawCoupling::is_default"
     )]
     pub coupling: super::coupling::RawCoupling,
+    /// The arms as ROS 2 nodes (absent: off, unless a program's `--ros2` turns it on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<super::RawRos2>,
 }
 
 /// `[environment]`: the slave's surroundings.

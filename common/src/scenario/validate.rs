@@ -78,6 +78,7 @@ impl Scenario {
                     .fold(0.0, f64::max)
             }
         };
+        let ros2 = raw.ros2.as_ref().map(|r| r.validate(dt_s)).transpose()?;
         let link = LinkConfig {
             timeout_s,
             on_outage: raw.link.on_outage,
@@ -98,6 +99,7 @@ impl Scenario {
             link,
             coupling,
             hand,
+            ros2,
             raw,
         })
     }

@@ -31,10 +31,30 @@ struct Pending {
     flood: u64,
 }
 
+/// Where a source hands the master its inputs, checked at its edge: the Zenoh operator topic
+/// and the ROS 2 operator topics alike, so that every source is counted, bounded and recorded
+/// the same way.
+#[derive(Clone)]
+pub struct HandInbox(Arc<Mutex<Pending>>);
+
+impl HandInbox {
+    /// One input that arrived (sent at `sent_unix_ns`, 0 if its source does not say), or why
+    /// it was refused (a [`crate::wire::DecodeError::reason`] or the source's own word).
+    pub fn offer(&self, input: Result<(OperatorInput, u64), &'static str>) {
+        let Ok(mut p) = self.0.lock() else { return };
+        p.received += 1;
+        match input {
+            Ok(_) if p.inputs.len() >= MAX_PENDING => p.flood += 1,
+            Ok(i) => p.inputs.push_back(i),
+            Err(why) => *p.refused.entry(why.to_string()).or_default() += 1,
+        }
+    }
+}
+
 /// The live hand of a master.
 pub struct LiveHand {
     shaper: Shaper,
-    pending: Arc<Mutex<Pending>>,
+    inbox: HandInbox,
     file: std::io::BufWriter<std::fs::File>,
     last: Vec2,
     targets: u64,
@@ -51,29 +71,17 @@ impl LiveHand {
         config: HandConfig,
         dir: &Path,
     ) -> Result<LiveHand> {
-        let pending = Arc::new(Mutex::new(Pending::default()));
-        let sink = pending.clone();
+        let inbox = HandInbox(Arc::new(Mutex::new(Pending::default())));
+        let sink = inbox.clone();
         let ours = session.to_string();
         let subscription = z
             .declare_subscriber(keys.operator())
             .callback(move |sample| {
-                let msg = decode::<OperatorMsg>(&sample.payload().to_bytes());
-                let Ok(mut p) = sink.lock() else { return };
-                p.received += 1;
-                let why = match msg {
-                    Err(e) => e.reason(),
-                    Ok(m) if m.session != ours => "session",
-                    Ok(_) if p.inputs.len() >= MAX_PENDING => "flood",
-                    Ok(m) => {
-                        p.inputs.push_back((m.input, m.send_unix_ns));
-                        return;
-                    }
-                };
-                if why == "flood" {
-                    p.flood += 1;
-                } else {
-                    *p.refused.entry(why.to_string()).or_default() += 1;
-                }
+                sink.offer(match decode::<OperatorMsg>(&sample.payload().to_bytes()) {
+                    Err(e) => Err(e.reason()),
+                    Ok(m) if m.session != ours => Err("session"),
+                    Ok(m) => Ok((m.input, m.send_unix_ns)),
+                })
             })
             .wait()
             .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.operator()))?;
@@ -85,12 +93,17 @@ impl LiveHand {
         Ok(LiveHand {
             shaper: Shaper::new(config),
             last: config.start_m,
-            pending,
+            inbox,
             file,
             targets: 0,
             latency_us: TimingSeries::new(),
             _subscription: subscription,
         })
+    }
+
+    /// Where another source (the ROS 2 node's operator topics) hands in its inputs.
+    pub fn inbox(&self) -> HandInbox {
+        self.inbox.clone()
     }
 
     /// Before tick `i` at `t_s` (wall clock `now_unix_ns`): take what arrived, set the tick's
@@ -103,7 +116,7 @@ impl LiveHand {
         now_unix_ns: u64,
         arm: &mut ArmLoop,
     ) -> Result<Option<Vec2>> {
-        let arrived: Vec<(OperatorInput, u64)> = match self.pending.lock() {
+        let arrived: Vec<(OperatorInput, u64)> = match self.inbox.0.lock() {
             Ok(mut p) => p.inputs.drain(..).collect(),
             Err(_) => Vec::new(),
         };
@@ -131,7 +144,8 @@ impl LiveHand {
     pub fn finish(mut self) -> Result<HandReport> {
         self.file.flush()?;
         let p = self
-            .pending
+            .inbox
+            .0
             .lock()
             .map_err(|_| anyhow::anyhow!("hand queue lock"))?;
         Ok(HandReport {

@@ -15,13 +15,15 @@
 //! - `sender`: the thread that publishes states and telemetry;
 //! - `rows`: the thread that writes `<side>.csv`.
 
-mod hand;
+pub(crate) mod hand;
 mod rows;
 mod sender;
 
 use crate::clock::{Clock, Lockstep, SystemClock};
 use crate::inbox::Inbox;
 use crate::node::{NodeArgs, StopFlag};
+use crate::ros2::messages::tick_stamp_ns;
+use crate::ros2::{self, Ros2Node};
 use crate::secure::Identity;
 use crate::session::{self, Keys, DEFAULT_ENDPOINT};
 use crate::start;
@@ -70,6 +72,8 @@ struct ArmNode<'a> {
     epoch: u64,
     /// A person's hand (the master of `[operator] kind = "live"`).
     hand: Option<hand::LiveHand>,
+    /// The arm's ROS 2 node (`[ros2]` or `--ros2`).
+    ros2: Option<Ros2Node>,
     /// A live session's early end: its last tick (`u64::MAX` until announced).
     end: Arc<std::sync::atomic::AtomicU64>,
     _end_subscription: Option<zenoh::pubsub::Subscriber<()>>,
@@ -106,13 +110,13 @@ impl<'a> ArmNode<'a> {
             Some(l) => l.clone(),
             None => Arc::new(SystemClock::new(args.sleep)),
         };
+        let ros2 = args.ros2(sc)?;
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("creating {}", args.out.display()))?;
-        let session = session::open(args.zenoh.config(
-            Identity::of_side(side),
-            &[DEFAULT_ENDPOINT],
-            &[],
-        )?)?;
+        let zenoh_config = args
+            .zenoh
+            .config(Identity::of_side(side), &[DEFAULT_ENDPOINT], &[])?;
+        let session = session::open(zenoh_config.clone())?;
         let (sender, mut telemetry) = sender::start(
             &session,
             &keys,
@@ -148,6 +152,16 @@ impl<'a> ArmNode<'a> {
         };
         let (hand, end, end_subscription) =
             hand::for_side(&session, &keys, args, sc, side, lockstep.is_some())?;
+        // Before the start: a ROS 2 system sees the node while the run waits for t = 0.
+        let ros2 = match ros2 {
+            Some(c) => {
+                let (urdf, chain) = common::chain::planar::side_robot(side, &sc.side(side).arm);
+                let robot = ros2::Robot { urdf, chain };
+                let hand = hand.as_ref().map(hand::LiveHand::inbox);
+                Some(Ros2Node::start(side, &c, zenoh_config, robot, hand)?)
+            }
+            None => None,
+        };
         let receipts = start::Receipts::watch(&session, &keys, &args.session)?;
         let (epoch, token) = start::arm_wait_for_start(
             &session,
@@ -188,6 +202,7 @@ impl<'a> ArmNode<'a> {
             token,
             loaded,
             hand,
+            ros2,
             end,
             _end_subscription: end_subscription,
         })
@@ -211,6 +226,9 @@ impl<'a> ArmNode<'a> {
             loop_wall_s: 0.0,
             reason: None,
         };
+        if let Some(node) = &self.ros2 {
+            ran.arm.snapshot_every(node.every());
+        }
         let dt_ns = (sc.dt_s * 1e9).round() as u64;
         clock.prepare_thread();
         let mut loop_started_ns: Option<u64> = None;
@@ -279,6 +297,10 @@ impl<'a> ArmNode<'a> {
         if let Some(change) = out.link_change {
             log_link_change(&mut self.telemetry, sc, side, t, change);
         }
+        if let (Some(node), Some(snapshot)) = (&mut self.ros2, out.snapshot) {
+            let dt_ns = (sc.dt_s * 1e9).round() as u64;
+            node.publish(snapshot, tick_stamp_ns(self.epoch, i, dt_ns));
+        }
         if let Some(r) = out.row {
             let row = ArmRow::of(&r, lateness_ns as f64 * 1e-3);
             self.telemetry.row(row);
@@ -311,6 +333,7 @@ impl ArmNode<'_> {
             subscription,
             token,
             hand,
+            ros2,
             ..
         } = self;
         let sc = &loaded.scenario;
@@ -372,6 +395,7 @@ impl ArmNode<'_> {
             port: arm.energy().into(),
             hand: hand.map(|h| h.finish()).transpose()?,
             ended_early_at_tick: (arm.last_tick() < sc.steps).then(|| arm.last_tick()),
+            ros2: ros2.map(Ros2Node::finish),
         };
         rows.finish()?;
         runfolder::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;

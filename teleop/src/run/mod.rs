@@ -97,6 +97,13 @@ pub struct RunArgs {
     /// replace the session's (default: iss-tdrss), whose gains are stable on every preset.
     #[arg(long, value_name = "NAME|FILE", requires = "operator")]
     pub link: Option<String>,
+    /// Each arm is also a ROS 2 node (`master`, `slave`) on the run's Zenoh endpoint: its
+    /// joint states, tip pose, frames (`/tf`), force and URDF, with the scenario's `[ros2]`
+    /// or its defaults (domain 0, namespace `/teleop`, 100 Hz); with a live operator the
+    /// master also takes `<ns>/operator/target` and `<ns>/cmd_vel`. See the guide's ROS 2
+    /// chapter.
+    #[arg(long)]
+    pub ros2: bool,
 }
 
 /// `--operator` values.
@@ -123,6 +130,8 @@ impl RunArgs {
             clock: self.clock,
             relay_lead_s: self.relay_lead_s,
             mcap_encoding: self.mcap_encoding,
+            // The scenario's `[ros2]` turns it on as the flag does.
+            ros2: self.ros2 || sc.ros2.is_some(),
             ..Launch::new(sc, session)
         }
     }
@@ -205,6 +214,26 @@ pub fn run(args: RunArgs) -> Result<()> {
             return Err(
                 runfolder::exit::BadInput(format!("operator.kind = \"live\" with {why}")).into(),
             );
+        }
+    }
+    if args.ros2 || sc.ros2.is_some() {
+        let bad = |why: &str| -> anyhow::Error {
+            runfolder::exit::BadInput(format!("ROS 2 ([ros2] or --ros2): {why}")).into()
+        };
+        if args.pairs > 1 {
+            return Err(bad(
+                "one pair's nodes per namespace; it cannot be combined with --pairs",
+            ));
+        }
+        if args.tls.is_some() {
+            return Err(bad(
+                "does not run in secure mode (--tls) yet: its topics would bypass the access rules",
+            ));
+        }
+        if sc.ros2.is_none() {
+            common::scenario::RawRos2::default()
+                .validate(sc.dt_s)
+                .map_err(|e| bad(&e.to_string()))?;
         }
     }
     if let Some(tls) = &args.tls {

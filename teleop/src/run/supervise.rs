@@ -76,6 +76,8 @@ pub struct Launch {
     pub keyboard: Option<super::keyboard::KeyboardSetup>,
     /// The link in a line, for the status line (`Scenario::link_description`).
     pub link: String,
+    /// The arms publish to ROS 2 (`--ros2` or `[ros2]`), the emulator is a Zenoh router.
+    pub ros2: bool,
 }
 
 impl Launch {
@@ -88,6 +90,7 @@ impl Launch {
             sleep: SleepStrategy::default(),
             port: None,
             tls: None,
+            ros2: false,
             clock: ClockMode::Real,
             relay_lead_s: net::node::DEFAULT_RELAY_LEAD_S,
             live: None,
@@ -319,6 +322,15 @@ fn spawn_program(
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file);
+    if launch.ros2 {
+        // The emulator is the run's Zenoh router, as rmw_zenohd is a ROS 2 system's: a ROS 2
+        // node sends its gossip only to routers, so through a peer it would never meet ours.
+        if emulator {
+            cmd.args(["--mode", "router"]);
+        } else {
+            cmd.arg("--ros2");
+        }
+    }
     // The emulator's own flags.
     if emulator {
         cmd.arg("--relay-lead-s")

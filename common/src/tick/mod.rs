@@ -16,7 +16,7 @@
 //! number.
 
 use crate::arm::Frame;
-use crate::coupling::{self, CouplingLaw, Payload, PortObserver, StepInput, WaveBudget};
+use crate::coupling::{self, CouplingLaw, Payload, StepInput};
 use crate::environment::{ContactMeter, ContactStats};
 use crate::link::{LinkMonitor, LinkState, OnOutage, OutageStats};
 pub use crate::receiver::{released_by, Arrival, Held, Receiver, DELIVERY_EPS_S};
@@ -25,109 +25,9 @@ use crate::side::{ArmSide, SideState, StepWork};
 use crate::sim::NonFinite;
 use crate::{Side, Vec2};
 
-/// What an arm publishes at a tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sample {
-    /// Tick index.
-    pub seq: u64,
-    /// `seq * dt`, s.
-    pub t_send_s: f64,
-    /// What the law sends: position, velocity, wave, input energy.
-    pub payload: Payload,
-}
+mod records;
 
-/// A coupling law's own signals at one logged tick (zeros where the law has none).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LawSignals {
-    /// The wave sent (`wave`), sqrt(W).
-    pub wave_out: Vec2,
-    /// The wave used over the step, after the budget (`wave`), sqrt(W).
-    pub wave_in: Vec2,
-    /// Energy of the waves sent so far (into the channel), J.
-    pub wave_sent_j: f64,
-    /// Energy of the waves used so far (out of the channel), J.
-    pub wave_used_j: f64,
-    /// The passivity observer's energy in through this port so far, J (every law).
-    pub energy_in_j: f64,
-    /// Its energy out through this port so far (with `tdpa`'s controller), net of the energy
-    /// the port's spring stored at the start (`E_out - E_0`: what the other port must have
-    /// paid for), J.
-    pub energy_out_j: f64,
-    /// The observed energy `E_0 + E_in(remote, delayed) - E_out`, J (after the passivity
-    /// controller, `tdpa`; what it would be without one, the other laws).
-    pub energy_observed_j: f64,
-    /// The damping the passivity controller added over the step (`tdpa`), N s/m.
-    pub pc_damping_n_s_m: f64,
-    /// The work the network's forces did on the arm up to this tick, as RK4 integrated it,
-    /// J: what the arm physically received through the coupling (zero unless the loop is
-    /// audited, [`ArmLoop::audit`]; not logged to files).
-    pub port_work_j: f64,
-    /// The heat the side's own damper `-b x'` took from the arm so far, as RK4 integrated it,
-    /// J (audited only, like `port_work_j`).
-    pub damper_heat_j: f64,
-}
-
-/// One arm's logged tick (the `<side>.csv` row without the real-time columns).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SideRow {
-    /// Tick index.
-    pub step: u64,
-    /// `step * dt`, s.
-    pub t_s: f64,
-    /// Position, m.
-    pub x_m: Vec2,
-    /// Velocity, m/s.
-    pub xd_m_s: Vec2,
-    /// The remote position held at this tick, m.
-    pub remote_x_m: Vec2,
-    /// Its sequence number (`None`: the remote's initial position).
-    pub remote_seq: Option<u64>,
-    /// The paper's torque (8) actually applied over the step (in `damp` mode while the link is
-    /// lost: the decoupled law's), N m.
-    pub tau_nm: Vec2,
-    /// Gravity estimate in use, N m.
-    pub a_hat: Vec2,
-    /// Operator force `F_h` (master), N.
-    pub f_h_n: Vec2,
-    /// The environment's force `F_e` on the end effector (slave), N.
-    pub f_env_n: Vec2,
-    /// The coupling force of the half of (8) actually applied, `-k e - b x'` (on the master:
-    /// what the operator feels), N.
-    pub f_coupling_n: Vec2,
-    /// The link supervisor's view of this arm's input at this tick.
-    pub link: LinkState,
-    /// The coupling law's own signals.
-    pub law: LawSignals,
-}
-
-/// A port's energy figures over a run (every law's observer; `tdpa`'s controller; `wave`'s
-/// budget).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct PortEnergy {
-    /// The observer: energy in and out through the port, the controller's dissipation, the
-    /// smallest observed energy.
-    pub observer: PortObserver,
-    /// Energy of the waves sent, J.
-    pub wave_sent_j: f64,
-    /// The receiver's wave budget (received, used).
-    pub budget: WaveBudget,
-    /// The slave's drift tank (`wave`): what its drift term may still give the arm beyond
-    /// what the waves carried, J. It starts at the drift spring's store at the start's offset
-    /// ([`coupling::port_potential`]), is paid what each step's drift term gave
-    /// ([`coupling::drift_power`], as RK4 integrates it), and refilled by what it took and by
-    /// the heat of the slave's damper up to its capacity ([`coupling::drift_tank_after`]);
-    /// never negative.
-    pub drift_tank_j: f64,
-    /// Steps the tank could not pay for, taken with the drift term off.
-    pub drift_refused_ticks: u64,
-}
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TickOutcome {
-    /// The log row, on logged ticks.
-    pub row: Option<SideRow>,
-    /// The link state, if it changed at this tick: `(before, now)`.
-    pub link_change: Option<(LinkState, LinkState)>,
-}
+pub use records::{LawSignals, PortEnergy, Sample, SideRow, Snapshot, TickOutcome};
 
 /// One arm in closed loop, tick by tick: what a process runs and what the offline sampled
 /// model runs twice.
@@ -145,6 +45,8 @@ pub struct ArmLoop {
     frame: Frame,
     monitor: LinkMonitor,
     link: LinkState,
+    /// Make a [`Snapshot`] every this many ticks (`None`: never).
+    snapshot_every: Option<u64>,
     saturated_ticks: u64,
     stepped: u64,
     contact: ContactMeter,
@@ -190,6 +92,7 @@ impl ArmLoop {
             state,
             monitor: link_monitor(sc, side.other()),
             link: LinkState::Waiting,
+            snapshot_every: None,
             saturated_ticks: 0,
             stepped: 0,
             contact: ContactMeter::default(),
@@ -200,6 +103,11 @@ impl ArmLoop {
                 _ => None,
             },
         }
+    }
+
+    /// Make a [`Snapshot`] at every `n`-th tick (`n >= 1`; tick 0 included).
+    pub fn snapshot_every(&mut self, n: u64) {
+        self.snapshot_every = Some(n.max(1));
     }
 
     /// Measure, at every step, the work the network's forces do on the arm as RK4 integrates
@@ -359,6 +267,17 @@ impl ArmLoop {
                 damper_heat_j: self.audit.map_or(0.0, |w| w.damper_j),
             },
         });
+        let snapshot = self
+            .snapshot_every
+            .filter(|n| i % n == 0)
+            .map(|_| Snapshot {
+                step: i,
+                t_s: t,
+                q_rad: self.state.q_rad(),
+                qd_rad_s: self.frame.qd_rad_s,
+                effort_nm: self.arm.controller.paper_torque(out.tau_nm),
+                outputs: out,
+            });
         if let Some((state, frame)) = next {
             self.saturated_ticks += self.arm.saturates_at(&self.frame, a_hat, &input) as u64;
             self.state = state;
@@ -368,7 +287,11 @@ impl ArmLoop {
         self.law.wave_in = input.wave_in;
         self.law.remote_x_m = Some(input.remote.x_m);
         self.law.drift = input.drift;
-        TickOutcome { row, link_change }
+        TickOutcome {
+            row,
+            snapshot,
+            link_change,
+        }
     }
 
     /// The step from `t` with `input` (the arm decoupled in `damp` mode while the link is
