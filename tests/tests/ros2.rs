@@ -21,6 +21,8 @@ use zenoh::Wait;
 struct Seen {
     joints: Vec<JointState>,
     tips: Vec<PoseStamped>,
+    /// The slave's `remote_tip_pose`, with the wall-clock instant each arrived, ns.
+    remote: Vec<(PoseStamped, u64)>,
     description: Option<String>,
 }
 
@@ -55,6 +57,14 @@ fn assert_the_graph_shows_the_run(ctx: &hiroz::context::ZContext) {
         ("/teleop/master/robot_description", "std_msgs/msg/String"),
         ("/teleop/slave/joint_states", "sensor_msgs/msg/JointState"),
         ("/teleop/slave/tip_pose", "geometry_msgs/msg/PoseStamped"),
+        (
+            "/teleop/slave/remote_tip_pose",
+            "geometry_msgs/msg/PoseStamped",
+        ),
+        (
+            "/teleop/master/remote_tip_pose",
+            "geometry_msgs/msg/PoseStamped",
+        ),
         ("/teleop/slave/robot_description", "std_msgs/msg/String"),
         (
             "/teleop/slave/contact_wrench",
@@ -181,6 +191,17 @@ fn an_outside_ros2_node_sees_the_arms_and_their_states_equal_the_logs() {
         .build_with_callback(move |m: JointState| s.lock().unwrap().joints.push(m))
         .unwrap();
     let s = seen.clone();
+    let _remote = node
+        .create_sub::<PoseStamped>("/teleop/slave/remote_tip_pose")
+        .build_with_callback(move |m: PoseStamped| {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_nanos() as u64;
+            s.lock().unwrap().remote.push((m, now))
+        })
+        .unwrap();
+    let s = seen.clone();
     let _tips = node
         .create_sub::<PoseStamped>("/teleop/master/tip_pose")
         .build_with_callback(move |m: PoseStamped| s.lock().unwrap().tips.push(m))
@@ -259,6 +280,7 @@ fn an_outside_ros2_node_sees_the_arms_and_their_states_equal_the_logs() {
         );
     }
     assert_eq!(seen.description.as_deref(), Some(urdf.as_str()));
+    assert_the_slave_showed_what_it_used_and_when(&dir, epoch, &seen.remote);
 }
 
 #[test]
@@ -282,6 +304,57 @@ fn ros2_settings_that_cannot_work_are_refused_up_front() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(why), "{args:?}: {err}");
     }
+}
+
+/// The slave's `remote_tip_pose`: each is the master's position a logged slave tick used
+/// (`slave.csv`'s `remote_seq` and `remote_x*_m`, bit for bit), and none arrived before the
+/// master was there plus the channel's shortest delay: held until due, never sent ahead.
+fn assert_the_slave_showed_what_it_used_and_when(
+    dir: &std::path::Path,
+    epoch: u64,
+    remote: &[(PoseStamped, u64)],
+) {
+    let path = dir.join("slave.csv");
+    let (seqs, x1, x2) = (
+        csv_column(&path, "remote_seq"),
+        csv_column(&path, "remote_x1_m"),
+        csv_column(&path, "remote_x2_m"),
+    );
+    let sc = common::scenario::Scenario::paper();
+    let min_delay_ns =
+        (common::channel::ChannelModel::new(&sc, common::Side::Master).min_delay_s() * 1e9) as u64;
+    assert!(remote.len() > 200, "{} remote poses", remote.len());
+    let mut ages_ms = Vec::new();
+    for (p, arrived_ns) in remote {
+        let stamp = stamp_ns(&p.header.stamp);
+        let seq = ((stamp - epoch) / 1_000_000) as f64;
+        let used = seqs
+            .iter()
+            .zip(x1.iter().zip(&x2))
+            .any(|(q, (a, b))| *q == seq && [*a, *b] == [p.pose.position.x, p.pose.position.y]);
+        assert!(
+            used,
+            "no slave.csv row used the master's sample {seq} at {:?}",
+            p.pose.position
+        );
+        assert!(
+            *arrived_ns >= stamp + min_delay_ns,
+            "sample {seq} arrived {} ms after the master was there, before the channel's {} ms",
+            (*arrived_ns as f64 - stamp as f64) * 1e-6,
+            min_delay_ns as f64 * 1e-6
+        );
+        ages_ms.push((*arrived_ns - stamp) as f64 * 1e-6);
+    }
+    ages_ms.sort_by(f64::total_cmp);
+    println!(
+        "the slave's remote_tip_pose: {} messages, age on arrival min {:.1} ms, median {:.1} ms, \
+         max {:.1} ms (the channel's shortest delay {:.1} ms)",
+        ages_ms.len(),
+        ages_ms[0],
+        ages_ms[ages_ms.len() / 2],
+        ages_ms[ages_ms.len() - 1],
+        min_delay_ns as f64 * 1e-6
+    );
 }
 
 /// The data key rmw_zenoh gives the topic of a liveliness token of `kind` (`MS`: a

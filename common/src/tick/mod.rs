@@ -277,6 +277,8 @@ impl ArmLoop {
                 qd_rad_s: self.frame.qd_rad_s,
                 effort_nm: self.arm.controller.paper_torque(out.tau_nm),
                 outputs: out,
+                remote_x_m: held.remote.x_m,
+                remote_seq: held.seq,
             });
         if let Some((state, frame)) = next {
             self.saturated_ticks += self.arm.saturates_at(&self.frame, a_hat, &input) as u64;

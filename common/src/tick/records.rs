@@ -130,4 +130,10 @@ pub struct Snapshot {
     pub effort_nm: Vec2,
     /// The tick's outputs (position, velocity, forces).
     pub outputs: SideOutputs,
+    /// The remote arm's position the tick used (the held sample's, as `<side>.csv`'s
+    /// `remote_x1_m`, `remote_x2_m`), m.
+    pub remote_x_m: Vec2,
+    /// That sample's sequence number, the remote's tick it was taken at (`None`: no sample
+    /// yet, the remote's start position).
+    pub remote_seq: Option<u64>,
 }

@@ -299,7 +299,11 @@ impl<'a> ArmNode<'a> {
         }
         if let (Some(node), Some(snapshot)) = (&mut self.ros2, out.snapshot) {
             let dt_ns = (sc.dt_s * 1e9).round() as u64;
-            node.publish(snapshot, tick_stamp_ns(self.epoch, i, dt_ns));
+            let stamps = ros2::Stamps {
+                tick_ns: tick_stamp_ns(self.epoch, i, dt_ns),
+                remote_ns: tick_stamp_ns(self.epoch, snapshot.remote_seq.unwrap_or(0), dt_ns),
+            };
+            node.publish(snapshot, stamps);
         }
         if let Some(r) = out.row {
             let row = ArmRow::of(&r, lateness_ns as f64 * 1e-3);

@@ -66,6 +66,30 @@ pub fn tip_pose(chain: &Chain, s: &Snapshot, ns: u64) -> PoseStamped {
     }
 }
 
+/// `geometry_msgs/PoseStamped` of the remote arm's tip as this tick used it (the held
+/// sample), stamped with the instant the remote was there (`remote_ns`, its sample's tick),
+/// in [`WORLD_FRAME`]; `None` before the first sample. Published at the tick that used it, so
+/// its arrival minus its stamp is the sample's age when used: the delay, and any hold.
+pub fn remote_tip_pose(s: &Snapshot, remote_ns: u64) -> Option<PoseStamped> {
+    s.remote_seq?;
+    Some(PoseStamped {
+        header: header(remote_ns, WORLD_FRAME),
+        pose: Pose {
+            position: Point {
+                x: s.remote_x_m[0],
+                y: s.remote_x_m[1],
+                z: 0.0,
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        },
+    })
+}
+
 /// `tf2_msgs/TFMessage`: the base in [`WORLD_FRAME`] and every link in its parent.
 pub fn transforms(chain: &Chain, s: &Snapshot, ns: u64) -> TFMessage {
     let one = |parent: &str, child: String, pose: &Isometry3<f64>| {
@@ -150,6 +174,18 @@ mod tests {
         assert_eq!(
             [p.pose.position.x, p.pose.position.y],
             [s.outputs.x_m[0], s.outputs.x_m[1]]
+        );
+        assert!(remote_tip_pose(&s, 0).is_none(), "no sample held yet");
+        let mut later = s;
+        later.remote_seq = Some(7);
+        let r = remote_tip_pose(&later, 7_000_000).unwrap();
+        assert_eq!(
+            [
+                r.pose.position.x,
+                r.pose.position.y,
+                r.header.stamp.nanosec as f64
+            ],
+            [s.remote_x_m[0], s.remote_x_m[1], 7e6]
         );
         let tf = transforms(&chain, &s, 0);
         let mut at = Isometry3::identity();

@@ -10,6 +10,10 @@
 //! - `/tf` (`tf2_msgs/TFMessage`: `world` to the base, and each link in its parent),
 //! - `<ns>/master/felt_wrench` (the coupling force the operator's hand feels) or
 //!   `<ns>/slave/contact_wrench` (the environment's force on the tip), `geometry_msgs/WrenchStamped`,
+//! - `<ns>/<side>/remote_tip_pose` (`geometry_msgs/PoseStamped`): the other arm's tip as this
+//!   tick used it, stamped with the instant the other arm was there: what each arm uses and
+//!   when, published by the arm that uses it (the relay's delayed topics reach an arm ahead of
+//!   their due time; this topic never does),
 //! - and once, transient local (a late subscriber still gets it, as from
 //!   `robot_state_publisher`), `<ns>/<side>/robot_description` (`std_msgs/String`, the URDF).
 //!
@@ -40,6 +44,15 @@ use std::thread::JoinHandle;
 /// Snapshots the node's thread may hold: a second at 100 Hz.
 const QUEUE: usize = 100;
 
+/// The instants of a snapshot, ns since the Unix epoch.
+#[derive(Debug, Clone, Copy)]
+pub struct Stamps {
+    /// The tick's.
+    pub tick_ns: u64,
+    /// The held remote sample's (its tick's; unused before the first sample).
+    pub remote_ns: u64,
+}
+
 /// An arm as ROS 2 draws it: its URDF and the chain of that URDF the frames come from.
 pub struct Robot {
     /// The URDF, as `robot_description` publishes it.
@@ -50,14 +63,14 @@ pub struct Robot {
 
 /// The loop's end of the node.
 pub struct Ros2Node {
-    queue: Option<SyncSender<(Snapshot, u64)>>,
+    queue: Option<SyncSender<(Snapshot, Stamps)>>,
     thread: Option<JoinHandle<Ros2Report>>,
     dropped: u64,
     every: u64,
 }
 
 /// The topics of `side`'s node, relative to its namespace (and `/tf`, absolute).
-pub fn topics(side: Side) -> [String; 4] {
+pub fn topics(side: Side) -> [String; 5] {
     let s = side.name();
     let wrench = match side {
         Side::Master => "felt_wrench",
@@ -68,6 +81,7 @@ pub fn topics(side: Side) -> [String; 4] {
         format!("{s}/tip_pose"),
         format!("{s}/{wrench}"),
         format!("{s}/robot_description"),
+        format!("{s}/remote_tip_pose"),
     ]
 }
 
@@ -97,7 +111,7 @@ impl Ros2Node {
             .with_namespace(&config.namespace)
             .build()
             .map_err(|e| anyhow!("ROS 2: creating node {}: {e}", side.name()))?;
-        let [joints, tip, wrench, description] = topics(side);
+        let [joints, tip, wrench, description, remote] = topics(side);
         let err = |topic: &str, e: zenoh::Error| anyhow!("ROS 2: publisher {topic}: {e}");
         let joints = node
             .create_pub(&joints)
@@ -109,6 +123,10 @@ impl Ros2Node {
             .build()
             .map_err(|e| err(&wrench, e))?;
         let tf = node.create_pub("/tf").build().map_err(|e| err("/tf", e))?;
+        let remote = node
+            .create_pub(&remote)
+            .build()
+            .map_err(|e| err(&remote, e))?;
         let latched = QosProfile {
             reliability: QosReliability::Reliable,
             durability: QosDurability::TransientLocal,
@@ -124,14 +142,21 @@ impl Ros2Node {
             .publish(&hiroz_msgs::std_msgs::String { data: urdf })
             .map_err(|e| err(&description, e))?;
         let operator = hand.map(|h| operator::subscribe(&node, h)).transpose()?;
-        let (queue, snapshots) = sync_channel::<(Snapshot, u64)>(QUEUE);
+        let (queue, snapshots) = sync_channel::<(Snapshot, Stamps)>(QUEUE);
         let thread = std::thread::Builder::new()
             .name(format!("{side}-ros2"))
             .spawn(move || {
                 // Held until the run ends: the context, the node and the latched description.
                 let _keep = (&ctx, &node, &description_pub, &operator);
                 let mut stats = Ros2Report::default();
-                for (s, ns) in snapshots {
+                for (
+                    s,
+                    Stamps {
+                        tick_ns: ns,
+                        remote_ns,
+                    },
+                ) in snapshots
+                {
                     let force = match side {
                         Side::Master => s.outputs.f_coupling_n,
                         Side::Slave => s.outputs.f_env_n,
@@ -141,6 +166,8 @@ impl Ros2Node {
                         tip.publish(&messages::tip_pose(&chain, &s, ns)),
                         tf.publish(&messages::transforms(&chain, &s, ns)),
                         wrench.publish(&messages::wrench(force, ns)),
+                        messages::remote_tip_pose(&s, remote_ns)
+                            .map_or(Ok(()), |p| remote.publish(&p)),
                     ];
                     for e in puts.into_iter().filter_map(Result::err) {
                         stats.errors += 1;
@@ -167,10 +194,10 @@ impl Ros2Node {
         self.every
     }
 
-    /// Hand the snapshot of the tick at `stamp_ns` to the node; never waits.
-    pub fn publish(&mut self, s: Snapshot, stamp_ns: u64) {
+    /// Hand the snapshot of a tick to the node; never waits.
+    pub fn publish(&mut self, s: Snapshot, stamps: Stamps) {
         if let Some(q) = &self.queue {
-            match q.try_send((s, stamp_ns)) {
+            match q.try_send((s, stamps)) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                     self.dropped += 1
