@@ -107,18 +107,12 @@ fn assert_the_graph_shows_the_run(ctx: &hiroz::context::ZContext) {
     println!("the graph an outside node sees: nodes {nodes:?}\ntopics {topics:?}");
 }
 
-/// The type hash rmw_zenoh on ROS 2 Jazzy puts in std_msgs/msg/String's keys (the `chatter`
-/// example of its documentation) is in our description's liveliness token: a ROS 2 subscriber
-/// matches our topic only if it is equal.
-fn assert_the_description_has_jazzys_type_hash(port: u16) {
-    const JAZZY_STRING: &str =
-        "std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18";
+/// The first liveliness token of the ROS graph on the run's `port` that `pred` accepts, asked
+/// until it is there (a session may still be connecting when `open` returns; 10 s at most).
+fn token_where(port: u16, what: &str, pred: impl Fn(&str) -> bool) -> String {
     let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
-    let is_description =
-        |k: &String| k.contains("/MP/") && k.contains("%teleop%master%robot_description");
-    // The session may still be connecting when `open` returns: ask until the token is there.
     let started = Instant::now();
-    let description = loop {
+    loop {
         let tokens: Vec<String> = z
             .liveliness()
             .get("@ros2_lv/0/**")
@@ -127,17 +121,27 @@ fn assert_the_description_has_jazzys_type_hash(port: u16) {
             .iter()
             .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
             .collect();
-        if let Some(k) = tokens.iter().find(|k| is_description(k)) {
-            break k.clone();
+        if let Some(k) = tokens.iter().find(|k| pred(k)) {
+            return k.clone();
         }
         assert!(
             started.elapsed() < Duration::from_secs(10),
-            "no publisher token of robot_description in {tokens:?}"
+            "no {what} in {tokens:?}"
         );
         std::thread::sleep(Duration::from_millis(50));
-    };
+    }
+}
+
+/// The type hash rmw_zenoh on ROS 2 Jazzy puts in std_msgs/msg/String's keys (the `chatter`
+/// example of its documentation) is in our description's liveliness token: a ROS 2 subscriber
+/// matches our topic only if it is equal.
+fn assert_the_description_has_jazzys_type_hash(port: u16) {
+    const JAZZY_STRING: &str =
+        "std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18";
+    let description = token_where(port, "a publisher token of robot_description", |k| {
+        k.contains("/MP/") && k.contains("%teleop%master%robot_description")
+    });
     assert!(description.contains(JAZZY_STRING), "{description}");
-    drop(z);
 }
 
 /// `teleop run --ros2` of 6 s with `extra` flags into `dir`, and an outside ROS 2 context on
@@ -413,30 +417,11 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
         }
     };
     // The master's subscription in the graph; then its key, for bytes that are not CDR.
-    let started = Instant::now();
+    let token = token_where(port, "a subscription token of the target", |t| {
+        t.contains("/MS/") && t.contains("%teleop%operator%target")
+    });
+    let key = data_key_of_token(&token, "MS").unwrap();
     let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
-    let key = loop {
-        let tokens: Vec<String> = z
-            .liveliness()
-            .get("@ros2_lv/0/**")
-            .wait()
-            .unwrap()
-            .iter()
-            .filter_map(|r| r.into_result().ok().map(|s| s.key_expr().to_string()))
-            .collect();
-        let key = tokens
-            .iter()
-            .filter(|t| t.contains("%teleop%operator%target"))
-            .find_map(|t| data_key_of_token(t, "MS"));
-        if let Some(k) = key {
-            break k;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(10),
-            "no subscription of the target: {tokens:?}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
     assert!(
         key.starts_with("0/teleop/operator/target/geometry_msgs::msg::dds_::PoseStamped_/RIHS01_"),
         "{key}"
