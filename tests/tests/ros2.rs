@@ -205,6 +205,22 @@ fn an_outside_ros2_node_sees_the_arms_and_their_states_equal_the_logs() {
             s.lock().unwrap().remote.push((m, now))
         })
         .unwrap();
+    // The same topic's raw samples, below ROS 2: key, payload and attachment as rmw_zenoh
+    // subscribers read them.
+    let wire = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    let raw: Arc<Mutex<Vec<(String, Vec<u8>, Option<Vec<u8>>)>>> = Arc::default();
+    let r = raw.clone();
+    let _raw = wire
+        .declare_subscriber("0/teleop/master/joint_states/**")
+        .callback(move |sample| {
+            r.lock().unwrap().push((
+                sample.key_expr().to_string(),
+                sample.payload().to_bytes().to_vec(),
+                sample.attachment().map(|a| a.to_bytes().to_vec()),
+            ))
+        })
+        .wait()
+        .unwrap();
     let s = seen.clone();
     let _tips = node
         .create_sub::<PoseStamped>("/teleop/master/tip_pose")
@@ -285,6 +301,7 @@ fn an_outside_ros2_node_sees_the_arms_and_their_states_equal_the_logs() {
     }
     assert_eq!(seen.description.as_deref(), Some(urdf.as_str()));
     assert_the_slave_showed_what_it_used_and_when(&dir, epoch, &seen.remote);
+    assert_the_samples_are_rmw_zenohs(&raw.lock().unwrap());
 }
 
 #[test]
@@ -359,6 +376,40 @@ fn assert_the_slave_showed_what_it_used_and_when(
         ages_ms[ages_ms.len() - 1],
         min_delay_ns as f64 * 1e-6
     );
+}
+
+/// Raw samples of `/teleop/master/joint_states` in rmw_zenoh's format (its design document,
+/// "Topic and Service name mapping" and "Publishers"), read here byte by byte rather than by
+/// hiroz: the key `<domain>/<topic>/<DDS type>/RIHS01_<64 hex digits>`; a CDR payload
+/// (encapsulation `00 01 00 00`, little-endian CDR); and the attachment rmw_zenoh's
+/// subscribers require, `sequence_number: i64`, `source_timestamp: i64` (ns, the publisher's
+/// clock), `source_gid: [u8; 16]` in Zenoh's cross-language serialization (little-endian
+/// integers; an array as a sequence, its LEB128 length 16 first): 33 bytes, the sequence
+/// counting up by one from message to message and the gid the same for all.
+fn assert_the_samples_are_rmw_zenohs(raw: &[(String, Vec<u8>, Option<Vec<u8>>)]) {
+    assert!(raw.len() > 200, "{} raw samples", raw.len());
+    let prefix = "0/teleop/master/joint_states/sensor_msgs::msg::dds_::JointState_/RIHS01_";
+    let mut last: Option<(i64, [u8; 16])> = None;
+    for (key, payload, attachment) in raw {
+        let hash = key
+            .strip_prefix(prefix)
+            .unwrap_or_else(|| panic!("key {key}"));
+        assert!(
+            hash.len() == 64 && hash.bytes().all(|b| b.is_ascii_hexdigit()),
+            "{key}"
+        );
+        assert_eq!(payload[..4], [0, 1, 0, 0], "CDR_LE encapsulation");
+        let a = attachment.as_ref().expect("an attachment");
+        assert_eq!((a.len(), a[16]), (33, 16), "{a:?}");
+        let sn = i64::from_le_bytes(a[0..8].try_into().unwrap());
+        let t_ns = i64::from_le_bytes(a[8..16].try_into().unwrap());
+        let gid: [u8; 16] = a[17..33].try_into().unwrap();
+        assert!(t_ns > 1_700_000_000_000_000_000, "source_timestamp {t_ns}");
+        if let Some((prev, g)) = last {
+            assert_eq!((sn, gid), (prev + 1, g), "sequence or gid");
+        }
+        last = Some((sn, gid));
+    }
 }
 
 /// The data key rmw_zenoh gives the topic of a liveliness token of `kind` (`MS`: a
