@@ -37,7 +37,7 @@ A short tour (from the repository's root; `cargo run --release -p teleop -- ARGS
   teleop compare                           4 coupling laws x 7 links x 3 tasks: runs/compare/REPORT.md
   teleop run --operator keyboard           drive the master yourself: arrows, space, q
   teleop run --live                        watch it live in Foxglove: ws://127.0.0.1:8765
-  teleop run --ros2 --port 7447            each arm a ROS 2 node: ros2 topic echo /teleop/slave/joint_states
+  teleop run --ros2            each arm a ROS 2 node: ros2 topic echo /teleop/slave/joint_states
   teleop paper                             the paper's Section 4 reproduced: runs/paper-report/
   docker/build.sh && docker-compose run --rm report      the three programs in containers
   teleop certs certs && teleop run --tls certs           mutual TLS and access rules

@@ -325,6 +325,13 @@ fn ros2_settings_that_cannot_work_are_refused_up_front() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(why), "{args:?}: {err}");
     }
+    // Without --port a ROS 2 run listens where rmw_zenoh looks for its router; taken (here by
+    // this test, or by anything else already), the run says so before it starts.
+    let _held = std::net::TcpListener::bind(("127.0.0.1", 7447));
+    let out = teleop(&["run", "--ros2", "--no-plots"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("port 7447") && err.contains("--port"), "{err}");
 }
 
 /// The slave's `remote_tip_pose`: each is the master's position a logged slave tick used

@@ -56,7 +56,8 @@ pub struct RunArgs {
     /// How the three programs wait for their deadlines.
     #[arg(long, value_enum, default_value_t = SleepStrategy::SleepSpin)]
     pub sleep: SleepStrategy,
-    /// Loopback port of the channel emulator (default: a free one).
+    /// Loopback port of the channel emulator (default: a free one; with ROS 2, 7447, where
+    /// rmw_zenoh's nodes look for their router).
     #[arg(long)]
     pub port: Option<u16>,
     /// Secure mode: TLS 1.3 over QUIC with mutual authentication and access control, with the
@@ -106,6 +107,10 @@ pub struct RunArgs {
     pub ros2: bool,
 }
 
+/// The port of rmw_zenoh's default router endpoint (`tcp/localhost:7447`): a ROS 2 run's
+/// emulator listens there unless `--port` says otherwise.
+pub const ROS2_ROUTER_PORT: u16 = 7447;
+
 /// `--operator` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum OperatorSource {
@@ -125,13 +130,16 @@ impl RunArgs {
         Launch {
             start_timeout_s: self.start_timeout_s,
             sleep: self.sleep,
-            port: self.port,
             tls: self.tls.clone(),
             clock: self.clock,
             relay_lead_s: self.relay_lead_s,
             mcap_encoding: self.mcap_encoding,
             // The scenario's `[ros2]` turns it on as the flag does.
             ros2: self.ros2 || sc.ros2.is_some(),
+            // Where rmw_zenoh's nodes look for their router, unless told otherwise.
+            port: self
+                .port
+                .or((self.ros2 || sc.ros2.is_some()).then_some(ROS2_ROUTER_PORT)),
             ..Launch::new(sc, session)
         }
     }
@@ -235,6 +243,15 @@ pub fn run(args: RunArgs) -> Result<()> {
                 .validate(sc.dt_s)
                 .map_err(|e| bad(&e.to_string()))?;
         }
+        if args.port.is_none()
+            && std::net::TcpListener::bind(("127.0.0.1", ROS2_ROUTER_PORT)).is_err()
+        {
+            return Err(bad(&format!(
+                "port {ROS2_ROUTER_PORT}, where rmw_zenoh's nodes look for their router, is \
+                 taken (an rmw_zenohd, or another run?): stop it, or give the run another \
+                 --port and point your ROS 2 nodes at it"
+            )));
+        }
     }
     if let Some(tls) = &args.tls {
         // Refuse a folder without every program's files before anything is written.
@@ -272,6 +289,16 @@ pub fn run(args: RunArgs) -> Result<()> {
         keyboard,
         ..args.launch(sc, session)
     };
+    if launch.ros2 {
+        let ros2 = sc.ros2.clone().unwrap_or_default();
+        println!(
+            "  ROS 2: nodes {ns}/master and {ns}/slave (domain {}), the router at tcp/127.0.0.1:{} \
+             (RMW_IMPLEMENTATION=rmw_zenoh_cpp; docs/guide/ros2.md)",
+            ros2.domain_id,
+            launch.port.unwrap_or(ROS2_ROUTER_PORT),
+            ns = ros2.namespace,
+        );
+    }
     let summary = run_to_dir(&loaded, &dir, &launch)?;
     print_run_summary(&summary);
     if !args.no_plots {
