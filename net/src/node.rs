@@ -46,6 +46,10 @@ pub struct NodeArgs {
     /// 100 Hz) when it has none. A scenario with `[ros2]` turns it on without the flag.
     #[arg(long)]
     pub ros2: bool,
+    /// The ROS 2 namespace of this program's node, in place of `[ros2] namespace` (`teleop
+    /// run --pairs` gives each pair its own: `/teleop/pair_0`, ...).
+    #[arg(long, value_name = "NS")]
+    pub ros2_namespace: Option<String>,
 }
 
 /// The channel emulator's flags: the shared ones and its own.
@@ -104,7 +108,7 @@ impl NodeArgs {
     /// The run's ROS 2 settings: the scenario's `[ros2]`, or with `--ros2` its defaults
     /// (exit 2 when they do not fit the scenario's step); `None`: no ROS 2.
     pub fn ros2(&self, sc: &common::scenario::Scenario) -> Result<Option<Ros2Config>> {
-        let config = match (&sc.ros2, self.ros2) {
+        let mut config = match (&sc.ros2, self.ros2) {
             (Some(c), _) => c.clone(),
             (None, false) => return Ok(None),
             (None, true) => common::scenario::RawRos2::default()
@@ -118,6 +122,12 @@ impl NodeArgs {
                     .into(),
             )
             .into());
+        }
+        if let Some(ns) = &self.ros2_namespace {
+            common::scenario::check_namespace(ns).map_err(|why| {
+                runfolder::exit::BadInput(format!("--ros2-namespace {ns:?}: {why}"))
+            })?;
+            config.namespace = ns.clone();
         }
         Ok(Some(config))
     }

@@ -316,8 +316,8 @@ fn ros2_settings_that_cannot_work_are_refused_up_front() {
             "ros2.namespace",
         ),
         (
-            vec!["run", "--ros2", "--pairs", "2", "--no-plots"],
-            "--pairs",
+            vec!["master", "--ros2", "--ros2-namespace", "no_slash"],
+            "--ros2-namespace",
         ),
     ] {
         let out = teleop(&args);
@@ -551,5 +551,43 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
                 < common::metrics::REAL_TIME_TOLERANCE_M,
             "{summary}"
         );
+    }
+}
+
+#[test]
+fn several_pairs_each_have_their_own_namespace() {
+    let _rt = realtime_guard();
+    let dir = scratch("ros2-pairs");
+    let (child, _port, ctx) = start_run(&dir, &["--pairs", "2"]);
+    let want: Vec<(String, String)> = ["pair_0", "pair_1"]
+        .iter()
+        .flat_map(|p| ["master", "slave"].map(|n| (n.to_string(), format!("/teleop/{p}"))))
+        .collect();
+    let started = Instant::now();
+    let nodes = loop {
+        let nodes = ctx.graph().get_node_names();
+        if want.iter().all(|w| nodes.contains(w)) || started.elapsed() > Duration::from_secs(10) {
+            break nodes;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    for w in &want {
+        assert!(nodes.contains(w), "{w:?} not in the graph: {nodes:?}");
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for k in 0..2 {
+        for side in ["master", "slave"] {
+            let report = json(&dir.join(format!("pair-{k}")).join(format!("{side}.json")));
+            assert_eq!(
+                num(&report, "ros2.published"),
+                601.0,
+                "pair {k} {side}: {report}"
+            );
+        }
     }
 }

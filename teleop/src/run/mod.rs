@@ -111,6 +111,28 @@ pub struct RunArgs {
 /// emulator listens there unless `--port` says otherwise.
 pub const ROS2_ROUTER_PORT: u16 = 7447;
 
+/// Where a ROS 2 run's nodes are (of `pairs` pairs), for the run's first lines.
+fn ros2_line(launch: &Launch, sc: &common::scenario::Scenario, pairs: usize) -> Option<String> {
+    if !launch.ros2 {
+        return None;
+    }
+    let ns = launch.ros2_namespace.trim_end_matches('/');
+    let nodes = if pairs > 1 {
+        format!(
+            "{ns}/pair_<k>/master and {ns}/pair_<k>/slave, k = 0..{}",
+            pairs - 1
+        )
+    } else {
+        format!("{ns}/master and {ns}/slave")
+    };
+    Some(format!(
+        "  ROS 2: nodes {nodes} (domain {}), the router at tcp/127.0.0.1:{} \
+         (RMW_IMPLEMENTATION=rmw_zenoh_cpp; docs/guide/ros2.md)",
+        sc.ros2.as_ref().map_or(0, |r| r.domain_id),
+        launch.port.unwrap_or(ROS2_ROUTER_PORT)
+    ))
+}
+
 /// `--operator` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum OperatorSource {
@@ -136,6 +158,7 @@ impl RunArgs {
             mcap_encoding: self.mcap_encoding,
             // The scenario's `[ros2]` turns it on as the flag does.
             ros2: self.ros2 || sc.ros2.is_some(),
+            ros2_namespace: sc.ros2.clone().unwrap_or_default().namespace,
             // Where rmw_zenoh's nodes look for their router, unless told otherwise.
             port: self
                 .port
@@ -228,11 +251,6 @@ pub fn run(args: RunArgs) -> Result<()> {
         let bad = |why: &str| -> anyhow::Error {
             runfolder::exit::BadInput(format!("ROS 2 ([ros2] or --ros2): {why}")).into()
         };
-        if args.pairs > 1 {
-            return Err(bad(
-                "one pair's nodes per namespace; it cannot be combined with --pairs",
-            ));
-        }
         if args.tls.is_some() {
             return Err(bad(
                 "does not run in secure mode (--tls) yet: its topics would bypass the access rules",
@@ -289,15 +307,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         keyboard,
         ..args.launch(sc, session)
     };
-    if launch.ros2 {
-        let ros2 = sc.ros2.clone().unwrap_or_default();
-        println!(
-            "  ROS 2: nodes {ns}/master and {ns}/slave (domain {}), the router at tcp/127.0.0.1:{} \
-             (RMW_IMPLEMENTATION=rmw_zenoh_cpp; docs/guide/ros2.md)",
-            ros2.domain_id,
-            launch.port.unwrap_or(ROS2_ROUTER_PORT),
-            ns = ros2.namespace,
-        );
+    if let Some(line) = ros2_line(&launch, sc, 1) {
+        println!("{line}");
     }
     let summary = run_to_dir(&loaded, &dir, &launch)?;
     print_run_summary(&summary);

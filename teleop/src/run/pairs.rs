@@ -24,6 +24,9 @@ pub(super) fn run(args: &RunArgs, loaded: &LoadedScenario, base: &str, dir: &Pat
         args.clock.name()
     );
     let launch = args.launch(sc, base.to_string());
+    if let Some(line) = super::ros2_line(&launch, sc, n) {
+        println!("{line}");
+    }
     let (report, run_error) = run_pairs(loaded, &launch, n, dir, true)?;
     println!(
         "{} of {n} pairs within the real-time tolerance of their offline twins ({} mm{}); emulator CPU {:.0} % of a core, peak {:.1} MB; busiest arm {:.0} %; {:.1} s wall time",

@@ -78,6 +78,9 @@ pub struct Launch {
     pub link: String,
     /// The arms publish to ROS 2 (`--ros2` or `[ros2]`), the emulator is a Zenoh router.
     pub ros2: bool,
+    /// The arms' ROS 2 namespace (`[ros2] namespace` or its default); with several pairs,
+    /// pair `k`'s is `<namespace>/pair_<k>`.
+    pub ros2_namespace: String,
 }
 
 impl Launch {
@@ -91,6 +94,7 @@ impl Launch {
             port: None,
             tls: None,
             ros2: false,
+            ros2_namespace: common::scenario::DEFAULT_NAMESPACE.into(),
             clock: ClockMode::Real,
             relay_lead_s: net::node::DEFAULT_RELAY_LEAD_S,
             live: None,
@@ -173,11 +177,16 @@ pub fn run_pairs_children(
             &pairs[0].1.join("scenario.toml"),
             emulator_out.join("channel-emulator.log"),
         )?);
-        for (session, out) in pairs {
+        for (k, (session, out)) in pairs.iter().enumerate() {
+            let mut args: Vec<std::ffi::OsString> = vec!["--session".into(), session.into()];
+            if launch.ros2 && !single {
+                let base = launch.ros2_namespace.trim_end_matches('/');
+                args.extend(["--ros2-namespace".into(), format!("{base}/pair_{k}").into()]);
+            }
             for role in ["master", "slave"] {
                 children.push(spawn(
                     role,
-                    &["--session".into(), session.clone().into()],
+                    &args,
                     out,
                     &out.join("scenario.toml"),
                     out.join(format!("{role}.log")),
