@@ -105,24 +105,11 @@ impl NodeArgs {
         Ok(())
     }
 
-    /// The run's ROS 2 settings: the scenario's `[ros2]`, or with `--ros2` its defaults
-    /// (exit 2 when they do not fit the scenario's step); `None`: no ROS 2.
+    /// The run's ROS 2 settings ([`ros2_settings`]) with `--ros2-namespace` applied.
     pub fn ros2(&self, sc: &common::scenario::Scenario) -> Result<Option<Ros2Config>> {
-        let mut config = match (&sc.ros2, self.ros2) {
-            (Some(c), _) => c.clone(),
-            (None, false) => return Ok(None),
-            (None, true) => common::scenario::RawRos2::default()
-                .validate(sc.dt_s)
-                .map_err(|e| runfolder::exit::BadInput(format!("--ros2: {e}")))?,
+        let Some(mut config) = ros2_settings(sc, self.ros2, self.zenoh.tls.is_some())? else {
+            return Ok(None);
         };
-        if self.zenoh.tls.is_some() {
-            return Err(runfolder::exit::BadInput(
-                "ROS 2 ([ros2] or --ros2) does not run in secure mode (--tls) yet: its topics \
-                 would bypass the access rules"
-                    .into(),
-            )
-            .into());
-        }
         if let Some(ns) = &self.ros2_namespace {
             common::scenario::check_namespace(ns).map_err(|why| {
                 runfolder::exit::BadInput(format!("--ros2-namespace {ns:?}: {why}"))
@@ -131,6 +118,34 @@ impl NodeArgs {
         }
         Ok(Some(config))
     }
+}
+
+/// A run's ROS 2 settings, for every program and for `teleop run` alike: the scenario's
+/// `[ros2]`, or with `--ros2` (`flag`) its defaults, which must fit the scenario's step;
+/// `None`: no ROS 2. Refused (exit 2) in secure mode (`tls`), where the topics would bypass
+/// the access rules.
+pub fn ros2_settings(
+    sc: &common::scenario::Scenario,
+    flag: bool,
+    tls: bool,
+) -> Result<Option<Ros2Config>> {
+    let bad = |why: String| -> anyhow::Error {
+        runfolder::exit::BadInput(format!("ROS 2 ([ros2] or --ros2): {why}")).into()
+    };
+    let config = match (&sc.ros2, flag) {
+        (Some(c), _) => c.clone(),
+        (None, false) => return Ok(None),
+        (None, true) => common::scenario::RawRos2::default()
+            .validate(sc.dt_s)
+            .map_err(|e| bad(e.to_string()))?,
+    };
+    if tls {
+        return Err(bad(
+            "does not run in secure mode (--tls) yet: its topics would bypass the access rules"
+                .into(),
+        ));
+    }
+    Ok(Some(config))
 }
 
 impl EmulatorArgs {

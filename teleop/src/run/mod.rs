@@ -149,6 +149,8 @@ const DEFAULT_LIVE_HAND: &str =
 impl RunArgs {
     /// The launch these flags ask for, of `sc` under `session` (without the live view).
     fn launch(&self, sc: &common::scenario::Scenario, session: String) -> Launch {
+        // The scenario's `[ros2]` turns ROS 2 on as the flag does.
+        let ros2_on = self.ros2 || sc.ros2.is_some();
         Launch {
             start_timeout_s: self.start_timeout_s,
             sleep: self.sleep,
@@ -156,13 +158,15 @@ impl RunArgs {
             clock: self.clock,
             relay_lead_s: self.relay_lead_s,
             mcap_encoding: self.mcap_encoding,
-            // The scenario's `[ros2]` turns it on as the flag does.
-            ros2: self.ros2 || sc.ros2.is_some(),
-            ros2_namespace: sc.ros2.clone().unwrap_or_default().namespace,
+            ros2: ros2_on,
+            ros2_namespace: sc
+                .ros2
+                .as_ref()
+                .map_or(common::scenario::DEFAULT_NAMESPACE.into(), |r| {
+                    r.namespace.clone()
+                }),
             // Where rmw_zenoh's nodes look for their router, unless told otherwise.
-            port: self
-                .port
-                .or((self.ros2 || sc.ros2.is_some()).then_some(ROS2_ROUTER_PORT)),
+            port: self.port.or(ros2_on.then_some(ROS2_ROUTER_PORT)),
             ..Launch::new(sc, session)
         }
     }
@@ -247,29 +251,16 @@ pub fn run(args: RunArgs) -> Result<()> {
             );
         }
     }
-    if args.ros2 || sc.ros2.is_some() {
-        let bad = |why: &str| -> anyhow::Error {
-            runfolder::exit::BadInput(format!("ROS 2 ([ros2] or --ros2): {why}")).into()
-        };
-        if args.tls.is_some() {
-            return Err(bad(
-                "does not run in secure mode (--tls) yet: its topics would bypass the access rules",
-            ));
-        }
-        if sc.ros2.is_none() {
-            common::scenario::RawRos2::default()
-                .validate(sc.dt_s)
-                .map_err(|e| bad(&e.to_string()))?;
-        }
-        if args.port.is_none()
-            && std::net::TcpListener::bind(("127.0.0.1", ROS2_ROUTER_PORT)).is_err()
-        {
-            return Err(bad(&format!(
-                "port {ROS2_ROUTER_PORT}, where rmw_zenoh's nodes look for their router, is \
-                 taken (an rmw_zenohd, or another run?): stop it, or give the run another \
-                 --port and point your ROS 2 nodes at it"
-            )));
-        }
+    if net::node::ros2_settings(sc, args.ros2, args.tls.is_some())?.is_some()
+        && args.port.is_none()
+        && std::net::TcpListener::bind(("127.0.0.1", ROS2_ROUTER_PORT)).is_err()
+    {
+        return Err(runfolder::exit::BadInput(format!(
+            "ROS 2 ([ros2] or --ros2): port {ROS2_ROUTER_PORT}, where rmw_zenoh's nodes look \
+             for their router, is taken (an rmw_zenohd, or another run?): stop it, or give the \
+             run another --port and point your ROS 2 nodes at it"
+        ))
+        .into());
     }
     if let Some(tls) = &args.tls {
         // Refuse a folder without every program's files before anything is written.
