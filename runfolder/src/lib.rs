@@ -13,6 +13,7 @@
 //! | `channel.json` | [`emulator::ChannelReport`] | the channel emulator |
 //! | `summary.json` | [`summary::SimSummary`], [`summary::RunSummary`], [`summary::IncompleteSummary`] | `teleop sim`, `teleop run`/`collect` (last, atomically) |
 //! | `pairs.json` | [`summary::PairsReport`] | `teleop run --pairs` |
+//! | `channel.csv`, `summary.json` of a link | [`link::LinkRecord`], [`link::LinkSummary`] | `teleop link` |
 //!
 //! (`run.mcap` is the `telemetry` crate's; the figures in `plots/` are `teleop report`'s.)
 //!
@@ -25,6 +26,7 @@ pub mod channel;
 pub mod emulator;
 pub mod exit;
 pub mod files;
+pub mod link;
 pub mod process;
 pub mod scenario;
 pub mod summary;

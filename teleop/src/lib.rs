@@ -12,6 +12,7 @@ mod certs;
 mod channel_cmd;
 mod compare;
 mod contact;
+mod link_cmd;
 mod output;
 mod paper;
 mod par;
@@ -38,6 +39,7 @@ A short tour (from the repository's root; `cargo run --release -p teleop -- ARGS
   teleop run --operator keyboard           drive the master yourself: arrows, space, q
   teleop run --live                        watch it live in Foxglove: ws://127.0.0.1:8765
   teleop run --ros2            each arm a ROS 2 node: ros2 topic echo /teleop/slave/joint_states
+  teleop link --from-domain 0 --to-domain 1 --topic /cmd_vel --preset iss-tdrss   any ROS 2 topics through the link
   teleop paper                             the paper's Section 4 reproduced: runs/paper-report/
   docker/build.sh && docker-compose run --rm report      the three programs in containers
   teleop certs certs && teleop run --tls certs           mutual TLS and access rules
@@ -122,6 +124,14 @@ Guide: docs/guide/channels.md")]
 
 Guide: docs/guide/arms.md")]
     Arm(arm_cmd::ArmArgs),
+    /// The space link for any ROS 2 system: topics taken on one ROS 2 domain, republished on
+    /// another at the due time the channel model gives each message (any type, unchanged).
+    #[command(after_help = "Examples:
+  teleop link --from-domain 0 --to-domain 1 --topic /cmd_vel --reverse-topic /odom --preset iss-tdrss
+  teleop link --from-domain 0 --to-domain 1 --topic /camera/image_raw --netem 'delay 1300ms loss 1%' --seed 7 --duration-s 60
+
+Guide: docs/guide/ros2.md")]
+    Link(link_cmd::LinkArgs),
     /// Make a CA and one certificate per program for the secure mode (`--tls DIR`).
     #[command(after_help = "Example:
   teleop certs certs && teleop run --tls certs
@@ -183,6 +193,10 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => compare::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Arm(args) => arm_cmd::run(args),
+        Command::Link(args) => {
+            net::node::init_logging();
+            link_cmd::run(args)
+        }
         Command::Master(args) => {
             net::node::init_logging();
             master::run(args)

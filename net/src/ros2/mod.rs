@@ -26,6 +26,7 @@
 //! one from a configuration), connected where the arm's is, listening where a ROS 2 peer's
 //! gossip can reach it.
 
+pub mod link;
 pub mod messages;
 pub mod operator;
 

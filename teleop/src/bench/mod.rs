@@ -10,6 +10,8 @@
 //!   lookahead (goal: a 20 s paper run in at most 1 s).
 //! - `channel`: delay accuracy and CPU of one emulator under N synthetic 1 kHz streams (goals:
 //!   p50 <= 0.2 ms, p99 <= 1 ms at 2 streams; 100 streams with p99 <= 1 ms); `--json FILE`.
+//! - `link`: `teleop link` under ROS 2 traffic, 20 topics at 1 kHz and 1 MB images at 30 Hz
+//!   through a 1.3 s link (goal: its delay error p99 <= 1 ms), its CPU and memory.
 //! - `live`: what the live view and a connected client cost the arms.
 //! - `pairs`: how many teleoperation pairs one emulator holds in real time (goal: 4).
 //! - `memory`: peak memory of offline and real-time runs of growing length (goal: flat).
@@ -21,6 +23,7 @@
 
 mod channel;
 mod compare;
+mod link;
 mod live;
 mod lockstep;
 mod memory;
@@ -31,6 +34,7 @@ mod tick_loop;
 
 use channel::{bench_channel, ChannelBenchJson};
 use compare::bench_compare;
+use link::bench_link;
 use live::bench_live;
 use lockstep::bench_lockstep;
 use memory::bench_memory;
@@ -112,6 +116,19 @@ pub enum Which {
         /// two alternating at each stream count under the same load generator.
         #[arg(long, value_name = "BIN")]
         baseline: Option<PathBuf>,
+    },
+    /// `teleop link` under ROS 2 traffic: small messages at 1 kHz on each of `--topics`
+    /// topics and 1 MB images at 30 Hz, through a constant 1.3 s link.
+    Link {
+        /// Topics of small messages.
+        #[arg(long, default_value_t = 20)]
+        topics: usize,
+        /// Length of the traffic, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Runs, one table row each.
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
     },
     /// Tick lateness with and without the live view and a connected client (each case is a
     /// `teleop run`).
@@ -224,6 +241,17 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             vec![("lockstep", bench_lockstep(runs, baseline.as_deref())?)]
         }
         Which::Compare { runs } => vec![("compare", bench_compare(runs)?)],
+        Which::Link {
+            topics,
+            seconds,
+            runs,
+        } => {
+            check_seconds(seconds)?;
+            if !(1..=1000).contains(&topics) {
+                return Err(bad(format!("--topics {topics}: expected 1 to 1000")));
+            }
+            vec![("link", bench_link(topics, seconds, runs)?)]
+        }
         Which::Live { seconds, runs } => {
             check_seconds(seconds)?;
             vec![("live", bench_live(seconds, runs)?)]
@@ -278,6 +306,7 @@ fn sections(which: Which) -> Result<Vec<(&'static str, String)>> {
             ("pairs", bench_pairs(&[1, 2, 4, 6, 8], 10.0)?),
             ("memory", bench_memory(&[3600.0, 86400.0], &[30.0, 300.0])?),
             ("compare", bench_compare(3)?),
+            ("link", bench_link(20, 10.0, 3)?),
         ],
     })
 }
