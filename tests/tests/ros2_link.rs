@@ -123,6 +123,13 @@ fn ros2_messages_cross_the_link_at_the_models_due_times_byte_for_byte() {
     let talker = ctx3.create_node("talker").build().unwrap();
     let chatter = talker.create_pub::<RosString>("/chatter").build().unwrap();
     let odometer = ctx4.create_node("odometer").build().unwrap();
+    // A typed ROS 2 subscriber on the far side, as `ros2 topic echo /chatter` would be.
+    let echoed: Arc<Mutex<Vec<String>>> = Default::default();
+    let e = echoed.clone();
+    let _echo = odometer
+        .create_sub::<RosString>("/chatter")
+        .build_with_callback(move |m: RosString| e.lock().unwrap().push(m.data))
+        .unwrap();
     let odom = odometer.create_pub::<RosString>("/odom").build().unwrap();
     // The image and the unknown type, raw: 1 MB of bytes that are nobody's CDR.
     let raw = |key: String| z.declare_publisher(key).wait().unwrap();
