@@ -6,7 +6,10 @@
 //! the delayed channel) and go through the [`Shaper`], which turns them into one target per
 //! tick: a target is clamped to the workspace (a disc of `reach_m` around the base, counted),
 //! a clicked point is approached at `rate_m_s` (the documented rate limit), a velocity moves
-//! the target while commands keep coming and stops `hold_s` after the last. The master applies
+//! the target while commands keep coming and stops `hold_s` after the last; a push (a haptic
+//! device's measured force) puts the target where the impedance hand pushes the handle with
+//! exactly that force at that tick ([`crate::tick::ArmLoop::hand_target_pushing`]), while
+//! commands keep coming, and leaves it there `hold_s` after the last. The master applies
 //! the shaper's target at the tick it is computed for and records `(tick, target)` whenever it
 //! changes; that list is the session: a `recorded` scenario applies the same targets at the
 //! same ticks ([`Recording`]), so the replay is the same run, bit for bit.
@@ -38,6 +41,9 @@ pub enum HandInput {
     Point(Vec2),
     /// Move the target at this velocity while commands keep coming (`/cmd_vel`), m/s.
     Velocity(Vec2),
+    /// The hand pushes the handle with this force while commands keep coming
+    /// (`/operator/wrench`, a haptic device's driver), N.
+    Push(Vec2),
     /// Back to the start (the keyboard's space).
     Recenter,
 }
@@ -50,6 +56,8 @@ pub struct Shaper {
     goal: Option<Vec2>,
     velocity: Vec2,
     velocity_until_s: f64,
+    push: Vec2,
+    push_until_s: f64,
     /// Targets pulled back onto the workspace.
     pub clamped: u64,
 }
@@ -63,6 +71,8 @@ impl Shaper {
             goal: None,
             velocity: Vec2::zeros(),
             velocity_until_s: f64::NEG_INFINITY,
+            push: Vec2::zeros(),
+            push_until_s: f64::NEG_INFINITY,
             clamped: 0,
         }
     }
@@ -95,12 +105,31 @@ impl Shaper {
                 self.velocity_until_s = t_s + self.config.hold_s;
                 self.goal = None;
             }
+            HandInput::Push(f) => {
+                self.push = f;
+                self.push_until_s = t_s + self.config.hold_s;
+                self.goal = None;
+                self.velocity_until_s = f64::NEG_INFINITY;
+            }
             HandInput::Recenter => {
                 self.target = self.config.start_m;
                 self.goal = None;
                 self.velocity_until_s = f64::NEG_INFINITY;
+                self.push_until_s = f64::NEG_INFINITY;
             }
         }
+    }
+
+    /// The force the hand pushes with at the tick at `t_s`, N, if a push is on.
+    pub fn pushing(&self, t_s: f64) -> Option<Vec2> {
+        (t_s < self.push_until_s).then_some(self.push)
+    }
+
+    /// Put the target at `p` (clamped onto the workspace, counted): the target a push asked
+    /// for at this tick, which stays when the push ends.
+    pub fn hold_at(&mut self, p: Vec2) -> Vec2 {
+        self.target = self.clamp(p);
+        self.target
     }
 
     /// The target for the tick at `t_s`, a tick of `dt_s` after the last.
@@ -188,5 +217,17 @@ mod tests {
         assert!((s.target()[0] - 0.53).abs() < 2e-4, "{}", s.target());
         s.input(HandInput::Recenter, 1.0);
         assert_eq!(s.tick(1.001, 1e-3), config().start_m);
+    }
+
+    #[test]
+    fn a_push_lasts_hold_s_after_the_last_and_its_target_stays() {
+        let mut s = Shaper::new(config());
+        s.input(HandInput::Push(Vec2::new(5.0, 0.0)), 0.0);
+        assert_eq!(s.pushing(0.299), Some(Vec2::new(5.0, 0.0)));
+        assert_eq!(s.pushing(0.3), None);
+        assert_eq!(s.hold_at(Vec2::new(0.6, 0.4)), Vec2::new(0.6, 0.4));
+        assert_eq!(s.tick(0.301, 1e-3), Vec2::new(0.6, 0.4));
+        assert!((s.hold_at(Vec2::new(3.0, 4.0)) - Vec2::new(0.51, 0.68)).norm() < 1e-12);
+        assert_eq!(s.clamped, 1);
     }
 }

@@ -438,7 +438,9 @@ fn data_key_of_token(token: &str, kind: &str) -> Option<String> {
 #[test]
 fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_byte() {
     use hiroz_msgs::builtin_interfaces::Time;
-    use hiroz_msgs::geometry_msgs::{Point, Pose, Quaternion, Twist, Vector3};
+    use hiroz_msgs::geometry_msgs::{
+        Point, Pose, Quaternion, Twist, Vector3, Wrench, WrenchStamped,
+    };
     use hiroz_msgs::std_msgs::Header;
     let _rt = realtime_guard();
     let dir = scratch("ros2-device");
@@ -451,6 +453,10 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
         .build()
         .unwrap();
     let cmd_vel = node.create_pub::<Twist>("/teleop/cmd_vel").build().unwrap();
+    let push = node
+        .create_pub::<WrenchStamped>("/teleop/operator/wrench")
+        .build()
+        .unwrap();
     let pose = |frame: &str, x: f64, y: f64| {
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -509,6 +515,27 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(800));
+    // A haptic device's force: 10 N along x for 0.3 s, then one in a frame that is not world.
+    let wrench = |frame: &str, x: f64| WrenchStamped {
+        header: Header {
+            stamp: Time { sec: 0, nanosec: 0 },
+            frame_id: frame.into(),
+        },
+        wrench: Wrench {
+            force: Vector3 { x, y: 0.0, z: 0.0 },
+            torque: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+        },
+    };
+    for _ in 0..30 {
+        push.publish(&wrench("world", 10.0)).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    push.publish(&wrench("tool0", 10.0)).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
     target.publish(&pose("", 0.45, 0.55)).unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(
@@ -519,9 +546,25 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
 
     let master = json(&dir.join("master.json"));
     let hand = &master["hand"];
-    for why in ["frame", "value", "cdr"] {
-        assert_eq!(num(hand, &format!("refused.{why}")), 1.0, "{why}: {hand}");
+    for (why, n) in [("frame", 2.0), ("value", 1.0), ("cdr", 1.0)] {
+        assert_eq!(num(hand, &format!("refused.{why}")), n, "{why}: {hand}");
     }
+    // While the push lasted (0.3 s of messages and hold_s = 0.3 s after the last), the hand
+    // pushed the master with exactly the device's force: F_h = -(10, 0) N in master.csv
+    // (to rounding: x + (B x' + f) / K - x, times K); master.csv logs every 10th tick.
+    let (f1, f2) = (
+        csv_column(&dir.join("master.csv"), "fh1_n"),
+        csv_column(&dir.join("master.csv"), "fh2_n"),
+    );
+    let pushed = f1
+        .iter()
+        .zip(&f2)
+        .filter(|(a, b)| (**a + 10.0).abs() < 1e-9 && b.abs() < 1e-9)
+        .count();
+    assert!(
+        (45..=70).contains(&pushed),
+        "{pushed} logged ticks with the device's force"
+    );
     assert!(
         num(hand, "targets") > 100.0,
         "the twist moved the target at every tick: {hand}"

@@ -134,6 +134,21 @@ impl ArmLoop {
         }
     }
 
+    /// The impedance hand's target that pushes the handle with `push_n` at this tick (a
+    /// haptic device's measured force on it), N: the hand's force is `F_h = K_h (x - target) +
+    /// B_h x'` in the paper's sign and it pushes with `-F_h`, so `target = x + (B_h x' +
+    /// push) / K_h`, with the tip's `x` and `x'` now. `None` without an impedance hand.
+    pub fn hand_target_pushing(&self, push_n: Vec2) -> Option<Vec2> {
+        match self.arm.operator {
+            crate::operator::Operator::Impedance {
+                stiffness_n_m: k,
+                damping_n_s_m: b,
+                ..
+            } if k > 0.0 => Some(self.frame.x_m + (b * self.frame.xd_m_s + push_n) / k),
+            _ => None,
+        }
+    }
+
     /// End the run at tick `last` instead (a live session ended early): that tick only logs.
     pub fn end_at(&mut self, last: u64) {
         self.steps = self.steps.min(last);

@@ -129,7 +129,13 @@ impl LiveHand {
                     .record_us((now_unix_ns - sent_ns) as f64 * 1e-3);
             }
         }
-        let target = self.shaper.tick(t_s, dt_s);
+        let target = match self.shaper.pushing(t_s) {
+            Some(push) => match arm.hand_target_pushing(push) {
+                Some(p) => self.shaper.hold_at(p),
+                None => self.shaper.tick(t_s, dt_s),
+            },
+            None => self.shaper.tick(t_s, dt_s),
+        };
         if target != self.last {
             arm.set_hand_target(target);
             self.last = target;

@@ -1,12 +1,13 @@
 //! A person's device over ROS 2: the master's node takes `<ns>/operator/target`
 //! (`geometry_msgs/PoseStamped` in `world`, as a haptic device's driver or an RViz2
-//! interactive marker publishes it) and `<ns>/cmd_vel` (`geometry_msgs/Twist`, a joystick's or
-//! a keyboard teleop node's), and hands each one to the master's live hand
+//! interactive marker publishes it), `<ns>/operator/wrench` (`geometry_msgs/WrenchStamped` in
+//! `world`: the force a haptic device measures the hand applying, its `x`, `y`) and
+//! `<ns>/cmd_vel` (`geometry_msgs/Twist`, a joystick's or a keyboard teleop node's), and hands each one to the master's live hand
 //! ([`HandInbox`]), where it is shaped, counted, recorded in `operator.csv` and replayed
 //! exactly as the Zenoh operator topic's inputs are.
 //!
 //! Checked here, at the edge: CDR that does not decode (`cdr`), a pose in another frame
-//! (`frame`), a value that is not finite or out of the wire's range (`value`, the same bounds
+//! or wrench in another frame (`frame`), a value that is not finite or out of the wire's range (`value`, the same bounds
 //! as [`OperatorMsg`]'s). Refused inputs are counted by reason in `master.json`'s `hand`.
 //! The planar arm moves in the plane `z = 0`: a target's `z` and its orientation, and a
 //! twist's `z` and angular part, are not used (a value that is not finite is refused all the
@@ -16,13 +17,15 @@ use super::messages::WORLD_FRAME;
 use crate::arm_node::hand::HandInbox;
 use crate::wire::{OperatorInput, OperatorMsg, WireMessage};
 use hiroz::msg::{ZDeserializer, ZMessage};
-use hiroz_msgs::geometry_msgs::{PoseStamped, Twist};
+use hiroz_msgs::geometry_msgs::{PoseStamped, Twist, WrenchStamped};
 use std::marker::PhantomData;
 
 /// The topics, relative to the node's namespace.
 pub const TARGET_TOPIC: &str = "operator/target";
 /// See [`TARGET_TOPIC`].
 pub const VELOCITY_TOPIC: &str = "cmd_vel";
+/// See [`TARGET_TOPIC`].
+pub const WRENCH_TOPIC: &str = "operator/wrench";
 
 /// An input as the hand takes it, with the instant its source stamped (0: none), or why not.
 pub type Offered = Result<(OperatorInput, u64), &'static str>;
@@ -51,13 +54,35 @@ pub fn target_input(m: &PoseStamped) -> Offered {
     let finite = [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
         .iter()
         .all(|v| v.is_finite());
-    let s = &m.header.stamp;
-    let sent = if s.sec >= 0 {
+    checked(
+        OperatorInput::Target([p.x, p.y]),
+        stamp_ns(&m.header.stamp),
+        finite,
+    )
+}
+
+/// A header's stamp, ns since the Unix epoch (0: none, or before the epoch).
+fn stamp_ns(s: &hiroz_msgs::builtin_interfaces::Time) -> u64 {
+    if s.sec >= 0 {
         s.sec as u64 * 1_000_000_000 + s.nanosec as u64
     } else {
         0
-    };
-    checked(OperatorInput::Target([p.x, p.y]), sent, finite)
+    }
+}
+
+/// `<ns>/operator/wrench`: the hand pushes the handle with the force's `x`, `y`, N (its `z`
+/// and the torque unused, the planar arm's plane).
+pub fn wrench_input(m: &WrenchStamped) -> Offered {
+    if !(m.header.frame_id.is_empty() || m.header.frame_id == WORLD_FRAME) {
+        return Err("frame");
+    }
+    let (f, t) = (&m.wrench.force, &m.wrench.torque);
+    let finite = [f.x, f.y, f.z, t.x, t.y, t.z].iter().all(|v| v.is_finite());
+    checked(
+        OperatorInput::Push([f.x, f.y]),
+        stamp_ns(&m.header.stamp),
+        finite,
+    )
 }
 
 /// `<ns>/cmd_vel`: move the target at the twist's linear `x`, `y`, m/s (a twist has no
@@ -88,6 +113,7 @@ where
 pub struct OperatorTopics {
     _target: Box<dyn Send>,
     _velocity: Box<dyn Send>,
+    _wrench: Box<dyn Send>,
 }
 
 /// Subscribe `node` to the operator topics, each input offered to `inbox`.
@@ -114,7 +140,8 @@ pub fn subscribe(node: &hiroz::node::ZNode, inbox: HandInbox) -> anyhow::Result<
     }
     Ok(OperatorTopics {
         _target: one(node, TARGET_TOPIC, inbox.clone(), target_input)?,
-        _velocity: one(node, VELOCITY_TOPIC, inbox, velocity_input)?,
+        _velocity: one(node, VELOCITY_TOPIC, inbox.clone(), velocity_input)?,
+        _wrench: one(node, WRENCH_TOPIC, inbox, wrench_input)?,
     })
 }
 
@@ -177,6 +204,29 @@ mod tests {
         );
         assert_eq!(velocity_input(&twist(0.0, 100.0)), Err("value"));
         assert_eq!(velocity_input(&twist(f64::NAN, 0.0)), Err("value"));
+    }
+
+    #[test]
+    fn a_wrench_in_world_pushes_the_hand_and_garbage_is_named() {
+        use hiroz_msgs::geometry_msgs::Wrench;
+        let v = |x: f64, y: f64| Vector3 { x, y, z: 0.0 };
+        let wrench = |frame: &str, x: f64, y: f64| WrenchStamped {
+            header: Header {
+                stamp: Time { sec: 3, nanosec: 7 },
+                frame_id: frame.into(),
+            },
+            wrench: Wrench {
+                force: v(x, y),
+                torque: v(0.0, 0.0),
+            },
+        };
+        assert_eq!(
+            wrench_input(&wrench("world", 8.0, -2.0)),
+            Ok((OperatorInput::Push([8.0, -2.0]), 3_000_000_007))
+        );
+        assert_eq!(wrench_input(&wrench("tool0", 8.0, 0.0)), Err("frame"));
+        assert_eq!(wrench_input(&wrench("", f64::NAN, 0.0)), Err("value"));
+        assert_eq!(wrench_input(&wrench("", 1e4, 0.0)), Err("value"));
     }
 
     #[test]

@@ -471,10 +471,17 @@ pub enum OperatorInput {
     Velocity([f64; 2]),
     /// Back to the start.
     Recenter,
+    /// The hand pushes the handle with this force, N (appended: the variants before it keep
+    /// their tags).
+    Push([f64; 2]),
 }
 
 /// The largest velocity an operator input may ask for, m/s.
 pub const MAX_OPERATOR_SPEED_M_S: f64 = 10.0;
+
+/// The largest force an operator input may push with, N (a desk haptic device gives 10 to
+/// 40 N; a hand, a few hundred at most).
+pub const MAX_OPERATOR_FORCE_N: f64 = 500.0;
 
 impl OperatorInput {
     /// The wire form of a hand's input.
@@ -484,6 +491,7 @@ impl OperatorInput {
             H::Target(p) => OperatorInput::Target([p[0], p[1]]),
             H::Point(p) => OperatorInput::Point([p[0], p[1]]),
             H::Velocity(v) => OperatorInput::Velocity([v[0], v[1]]),
+            H::Push(f) => OperatorInput::Push([f[0], f[1]]),
             H::Recenter => OperatorInput::Recenter,
         }
     }
@@ -496,6 +504,7 @@ impl OperatorInput {
             OperatorInput::Target(p) => H::Target(v(p)),
             OperatorInput::Point(p) => H::Point(v(p)),
             OperatorInput::Velocity(p) => H::Velocity(v(p)),
+            OperatorInput::Push(f) => H::Push(v(f)),
             OperatorInput::Recenter => H::Recenter,
         }
     }
@@ -508,6 +517,7 @@ impl WireMessage for OperatorMsg {
         let fine = match &self.input {
             OperatorInput::Target(p) | OperatorInput::Point(p) => ok(p, MAX_ABS_VALUE),
             OperatorInput::Velocity(v) => ok(v, MAX_OPERATOR_SPEED_M_S),
+            OperatorInput::Push(f) => ok(f, MAX_OPERATOR_FORCE_N),
             OperatorInput::Recenter => true,
         };
         if !fine {

@@ -117,6 +117,27 @@ fn rejects_each_kind_of_garbage_with_its_reason() {
 }
 
 #[test]
+fn a_push_is_an_operator_input_of_its_own_and_the_older_ones_keep_their_tags() {
+    let msg = |input| OperatorMsg {
+        session: "s".into(),
+        seq: 1,
+        send_unix_ns: 2,
+        input,
+    };
+    // The tag is the variant's index: the inputs from before `Push` encode as they did.
+    assert_eq!(body(&OperatorInput::Recenter), vec![3]);
+    assert_eq!(body(&OperatorInput::Push([1.0, 2.0]))[0], 4);
+    let m = msg(OperatorInput::Push([12.5, -3.0]));
+    assert_eq!(decode::<OperatorMsg>(&encode(&m)), Ok(m));
+    for bad in [[f64::NAN, 0.0], [MAX_OPERATOR_FORCE_N * 1.01, 0.0]] {
+        assert_eq!(
+            msg(OperatorInput::Push(bad)).validate(),
+            Err(DecodeError::BadValue("operator input"))
+        );
+    }
+}
+
+#[test]
 fn a_sample_is_checked_against_its_session_and_tick() {
     let m = sample();
     assert_eq!(m.check("s1", 0.001, 1.0), Ok(()));
