@@ -102,8 +102,18 @@ pub fn run(args: LinkArgs) -> Result<()> {
         }
     );
     let end = args.duration_s.map(Duration::from_secs_f64);
+    let mut alone_checked = false;
     while !stop.raised() && end.is_none_or(|e| started.elapsed() < e) {
         std::thread::sleep(Duration::from_millis(20));
+        if !alone_checked && started.elapsed() > Duration::from_secs(2) {
+            alone_checked = true;
+            if connected(&session) == 0 {
+                eprintln!(
+                    "teleop link: no Zenoh router or peer reached yet (--connect {}): waiting for the ROS 2 system's",
+                    args.zenoh.connect.first().map_or(DEFAULT_ENDPOINT, |s| s.as_str())
+                );
+            }
+        }
     }
     let duration_s = started.elapsed().as_secs_f64();
     let ([forward, reverse], csv_error) = link.finish();
@@ -148,6 +158,13 @@ pub fn run(args: LinkArgs) -> Result<()> {
         return Err(runfolder::exit::Interrupted.into());
     }
     Ok(())
+}
+
+/// The routers and peers `session` is connected to.
+fn connected(session: &zenoh::Session) -> usize {
+    use zenoh::Wait as _;
+    let info = session.info();
+    info.routers_zid().wait().count() + info.peers_zid().wait().count()
 }
 
 /// Everything refused before anything starts: the domains, the topics, the link, the bound.

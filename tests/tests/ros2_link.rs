@@ -28,6 +28,15 @@ const MYSTERY: &str =
 /// instant, ns.
 type Arrivals = Arc<Mutex<HashMap<(String, i64), Vec<(Vec<u8>, u64)>>>>;
 
+/// A Zenoh router on a free port (as `rmw_zenohd`), its endpoint, and the test's own session
+/// on it.
+fn router_and_client() -> (String, zenoh::Session, zenoh::Session) {
+    let port = net::session::free_loopback_port(false).unwrap();
+    let router = router(port);
+    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    (format!("tcp/127.0.0.1:{port}"), router, z)
+}
+
 fn router(port: u16) -> zenoh::Session {
     let mut c = zenoh::Config::default();
     c.insert_json5("mode", r#""router""#).unwrap();
@@ -76,10 +85,7 @@ fn ros_type(dds: &str) -> String {
 fn ros2_messages_cross_the_link_at_the_models_due_times_byte_for_byte() {
     let _rt = realtime_guard();
     let dir = scratch("ros2-link");
-    let port = net::session::free_loopback_port(false).unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _router = router(port);
-    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    let (endpoint, _router, z) = router_and_client();
     let (sent, far): (Arrivals, Arrivals) = Default::default();
     // What the sources published (seen on their own domain) and what arrived across.
     let mut subs = Vec::new();
@@ -401,10 +407,7 @@ fn a_link_that_cannot_be_run_is_refused_up_front_naming_why() {
 fn a_direction_never_holds_more_than_its_bound_and_says_what_it_refused() {
     let _rt = realtime_guard();
     let dir = scratch("ros2-link-bound");
-    let port = net::session::free_loopback_port(false).unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _router = router(port);
-    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    let (endpoint, _router, z) = router_and_client();
     let far: Arrivals = Default::default();
     let _sub = record(&z, "6/camera/image_raw/*/*", "/camera/image_raw", &far);
     // 1 MB images at 20 Hz through 0.5 s: about 10 MB would be held; the bound is 3 MiB.
