@@ -64,9 +64,14 @@ pub struct LinkArgs {
 /// Start the link, carry messages until the duration or a signal, write the folder.
 pub fn run(args: LinkArgs) -> Result<()> {
     let (settings, loaded) = check(&args)?;
-    let zenoh = args
+    let mut zenoh = args
         .zenoh
         .config(net::secure::Identity::Observer, &[DEFAULT_ENDPOINT], &[])?;
+    // A transient-local topic's far publisher keeps a cache, which needs timestamps on its
+    // samples (rmw_zenoh's own configuration turns them on too).
+    zenoh
+        .insert_json5("timestamping/enabled", "true")
+        .map_err(|e| anyhow::anyhow!("timestamping/enabled: {e}"))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     runfolder::files::write_atomic(

@@ -472,3 +472,79 @@ fn a_direction_never_holds_more_than_its_bound_and_says_what_it_refused() {
     assert_eq!(refused + delivered + f.fates["in-flight"], f.received);
     assert_eq!(far.lock().unwrap().len() as u64, delivered);
 }
+
+#[test]
+fn a_transient_local_topic_reaches_a_late_subscriber_on_the_far_side() {
+    use hiroz::qos::{QosDurability, QosHistory, QosProfile, QosReliability};
+    let _rt = realtime_guard();
+    let dir = scratch("ros2-link-latched");
+    let (endpoint, _router, _z) = router_and_client();
+    let latched = QosProfile {
+        reliability: QosReliability::Reliable,
+        durability: QosDurability::TransientLocal,
+        history: QosHistory::KeepLast(std::num::NonZeroUsize::MIN),
+        ..QosProfile::default()
+    };
+    let context = |domain: usize| {
+        ZContextBuilder::default()
+            .with_domain_id(domain)
+            .with_router_endpoint(endpoint.clone())
+            .unwrap()
+            .build()
+            .unwrap()
+    };
+    // The description is published once, before the link exists, as robot_state_publisher does.
+    let ctx7 = context(7);
+    let publisher_node = ctx7.create_node("robot_state_publisher").build().unwrap();
+    let description = publisher_node
+        .create_pub::<RosString>("/robot_description")
+        .with_qos(latched)
+        .build()
+        .unwrap();
+    description
+        .publish(&RosString {
+            data: "<robot name=\"far\"/>".into(),
+        })
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let link = Command::new(teleop_bin())
+        .args(["link", "--from-domain", "7", "--to-domain", "8"])
+        .args(["--topic", "/robot_description", "--netem", "delay 300ms"])
+        .args(["--duration-s", "3", "--connect", &endpoint])
+        .args(["--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // A late subscriber on the far side (RViz2's RobotModel), long after the link republished.
+    std::thread::sleep(Duration::from_millis(2000));
+    let ctx8 = context(8);
+    let viewer = ctx8.create_node("rviz").build().unwrap();
+    let got: Arc<Mutex<Vec<String>>> = Default::default();
+    let g = got.clone();
+    let _sub = viewer
+        .create_sub::<RosString>("/robot_description")
+        .with_qos(latched)
+        .build_with_callback(move |m: RosString| g.lock().unwrap().push(m.data))
+        .unwrap();
+    let out = link.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        *got.lock().unwrap(),
+        ["<robot name=\"far\"/>"],
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: LinkSummary =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary.forward.fates["delivered"], 1,
+        "{:?}",
+        summary.forward
+    );
+    drop(description);
+}

@@ -98,6 +98,8 @@ fn generate(router: &zenoh::Session, topics: usize, seconds: f64) -> Result<(u64
             r.result()
                 .is_ok_and(|s| s.key_expr().as_str().ends_with("teleop_link"))
         }) {
+            // The router learns of the link's subscriptions on its own time: a moment more.
+            std::thread::sleep(Duration::from_millis(500));
             break;
         }
         if up.elapsed() > Duration::from_secs(20) {

@@ -18,7 +18,6 @@ use std::cmp::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 use zenoh::bytes::ZBytes;
-use zenoh::Wait;
 
 /// How long before a due time the scheduler stops waiting on the condition variable, ns.
 const HANDOVER_NS: u64 = 300_000;
@@ -111,9 +110,7 @@ pub(super) fn schedule(dir: Arc<Direction>, rows: Arc<RowSink>) {
             let put = copy
                 .far
                 .publisher
-                .put(copy.payload.clone())
-                .attachment(ZBytes::from(copy.attachment.clone()))
-                .wait();
+                .put(copy.payload.clone(), ZBytes::from(copy.attachment.clone()));
             outcome.push((clock.now_unix_ns(), put));
         }
         let mut st = dir.lock();

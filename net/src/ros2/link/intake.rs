@@ -3,7 +3,7 @@
 //! settles its row at once when nothing is held).
 
 use super::held::HeldCopy;
-use super::{keys, Direction, Far, Inbound, RowSink};
+use super::{keys, Direction, Far, FarPublisher, Inbound, RowSink};
 use common::channel::Decision;
 use hiroz::attachment::Attachment;
 use hiroz::entity::{EndpointKind, NodeEntity};
@@ -15,6 +15,7 @@ use std::sync::Arc;
 use zenoh::bytes::ZBytes;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::Wait;
+use zenoh_ext::AdvancedPublisherBuilderExt as _;
 
 /// The inbound thread: declares what the far side needs, decides each message, holds it.
 #[allow(non_camel_case_types)]
@@ -26,6 +27,12 @@ pub(super) struct Intake {
     pub(super) far: [HashMap<String, Arc<Far>>; 2],
     pub(super) dirs: [Arc<Direction>; 2],
     pub(super) rows: Arc<RowSink>,
+    /// Where the history subscribers hand their samples.
+    pub(super) tx: std::sync::mpsc::SyncSender<Inbound>,
+    /// The source keys they serve.
+    pub(super) durable: super::Durable,
+    /// The history subscribers of the transient-local topics.
+    pub(super) history: Vec<zenoh_ext::AdvancedSubscriber<()>>,
 }
 
 impl Intake {
@@ -97,12 +104,22 @@ impl Intake {
                     .declare_token(keys::endpoint_token(e)?)
                     .wait()
             };
+            let plain = self
+                .session
+                .declare_publisher(key.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block);
+            let far_publisher = match keys::kept(&qos) {
+                Some(depth) => FarPublisher::Cached(
+                    plain
+                        .advanced()
+                        .cache(zenoh_ext::CacheConfig::default().max_samples(depth))
+                        .publisher_detection()
+                        .wait()?,
+                ),
+                None => FarPublisher::Plain(plain.wait()?),
+            };
             Ok(Far {
-                publisher: self
-                    .session
-                    .declare_publisher(key.clone())
-                    .congestion_control(zenoh::qos::CongestionControl::Block)
-                    .wait()?,
+                publisher: far_publisher,
                 gid: hiroz::entity::endpoint_gid(&publisher).unwrap_or_default(),
                 _tokens: [token(&publisher)?, token(&subscription)?],
                 key: key.clone(),
@@ -117,6 +134,9 @@ impl Intake {
                     .or_default()
                     .types
                     .insert(format!("{type_name}@{hash}"));
+                if let Some(depth) = keys::kept(&qos) {
+                    self.take_history(dir, topic, &id, depth);
+                }
                 self.far[dir].insert(id, f.clone());
                 Some(f)
             }
@@ -124,6 +144,32 @@ impl Intake {
                 tracing::warn!("teleop link: declaring {key}: {e}");
                 None
             }
+        }
+    }
+
+    /// A transient-local topic's source key read through a history subscriber (its
+    /// publishers' caches first, then what they publish), as a late ROS 2 subscriber reads it;
+    /// the wildcard subscriber leaves the key alone from now on.
+    fn take_history(&mut self, dir: usize, topic: &str, key: &str, depth: usize) {
+        use zenoh_ext::AdvancedSubscriberBuilderExt as _;
+        if let Ok(mut d) = self.durable.write() {
+            d.insert(key.to_string());
+        }
+        let sub = self
+            .session
+            .declare_subscriber(key.to_string())
+            .callback(super::forward(self.tx.clone(), dir, topic.into()))
+            .advanced()
+            .history(
+                zenoh_ext::HistoryConfig::default()
+                    .detect_late_publishers()
+                    .max_samples(depth),
+            )
+            .subscriber_detection()
+            .wait();
+        match sub {
+            Ok(s) => self.history.push(s),
+            Err(e) => tracing::warn!("teleop link: the history of {key}: {e}"),
         }
     }
 

@@ -4,7 +4,7 @@
 //! they are the ones `ros2 topic list -t` reads.
 
 use hiroz::entity::{EndpointEntity, EndpointKind, NodeEntity, TypeHash, TypeInfo};
-use hiroz_protocol::qos::{QosDurability, QosProfile};
+use hiroz_protocol::qos::{QosDurability, QosHistory, QosProfile};
 use hiroz_protocol::KeyExprFormat;
 
 /// The link's node name in both domains.
@@ -78,8 +78,7 @@ pub fn node(domain: u32, zid: zenoh::session::ZenohId, id: usize) -> NodeEntity 
 }
 
 /// A publisher or subscription of `node` on `topic`, of type `type_name` with `hash` (an RIHS01
-/// string; a hash that is not one, e.g. a Humble peer's, is advertised as zero), with `qos`
-/// made volatile: the link keeps no history for late joiners.
+/// string; a hash that is not one, e.g. a Humble peer's, is advertised as zero), with `qos`.
 pub fn endpoint(
     node: &NodeEntity,
     id: usize,
@@ -97,11 +96,20 @@ pub fn endpoint(
             name: type_name.to_string(),
             hash: TypeHash::from_rihs_string(hash).unwrap_or(TypeHash::zero()),
         }),
-        qos: QosProfile {
-            durability: QosDurability::Volatile,
-            ..qos
-        },
+        qos,
     }
+}
+
+/// How many messages a transient-local topic keeps for a late subscriber (`None`: volatile):
+/// its history depth, or 42 for keep-all or a depth of zero, as rmw_zenoh rewrites them.
+pub fn kept(qos: &QosProfile) -> Option<usize> {
+    if qos.durability != QosDurability::TransientLocal {
+        return None;
+    }
+    Some(match qos.history {
+        QosHistory::KeepLast(d) if d > 0 => d,
+        _ => 42,
+    })
 }
 
 /// The liveliness token of `node`.

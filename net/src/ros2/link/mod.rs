@@ -68,9 +68,51 @@ pub struct LinkSettings {
 /// A topic of one type on the far side: its publisher and the graph tokens of both sides.
 pub(crate) struct Far {
     key: String,
-    publisher: zenoh::pubsub::Publisher<'static>,
+    publisher: FarPublisher,
     gid: GidArray,
     _tokens: [LivelinessToken; 2],
+}
+
+/// A far publisher: plain for a volatile topic, with a cache of the topic's depth for a
+/// transient-local one (what a late ROS 2 subscriber's history query reads), as rmw_zenoh's
+/// publishers are. (An advanced publisher for every topic cost the link about a tenth more
+/// CPU at 20 kHz, `teleop bench link`.)
+pub(crate) enum FarPublisher {
+    Plain(zenoh::pubsub::Publisher<'static>),
+    Cached(zenoh_ext::AdvancedPublisher<'static>),
+}
+
+impl FarPublisher {
+    fn put(&self, payload: ZBytes, attachment: ZBytes) -> zenoh::Result<()> {
+        match self {
+            FarPublisher::Plain(p) => p.put(payload).attachment(attachment).wait(),
+            FarPublisher::Cached(p) => p.put(payload).attachment(attachment).wait(),
+        }
+    }
+}
+
+/// Source keys whose messages come through a history subscriber (transient-local topics), so
+/// the wildcard subscriber leaves them alone.
+pub(crate) type Durable = Arc<std::sync::RwLock<BTreeSet<String>>>;
+
+/// The callback that hands a sample of direction `dir`'s `topic` to the inbound thread.
+pub(crate) fn forward(
+    tx: SyncSender<Inbound>,
+    dir: usize,
+    topic: Arc<str>,
+) -> impl Fn(zenoh::sample::Sample) + Send + Sync + 'static {
+    move |s| {
+        let _ = tx.send(Inbound::Message {
+            dir,
+            topic: topic.clone(),
+            key: s.key_expr().as_str().to_string(),
+            // A copy of its own: a received payload is a slice of Zenoh's receive batch, which
+            // it would keep alive for the whole delay (250 MB held for 3 MB of messages at
+            // 20 kHz).
+            payload: ZBytes::from(s.payload().to_bytes().into_owned()),
+            attachment: s.attachment().cloned(),
+        });
+    }
 }
 
 /// Figures of one topic of a direction.
@@ -160,7 +202,7 @@ impl RowSink {
 }
 
 /// What Zenoh's callbacks hand to the inbound thread.
-enum Inbound {
+pub(crate) enum Inbound {
     Message {
         dir: usize,
         topic: Arc<str>,
@@ -205,22 +247,12 @@ impl Link {
             keys::node(settings.from_domain, zid, 0),
             keys::node(settings.to_domain, zid, 1),
         ];
-        let node_tokens = nodes
-            .iter()
-            .map(|n| {
-                let ke = keys::node_token(n).map_err(|e| anyhow!("{e}"))?;
-                session
-                    .liveliness()
-                    .declare_token(ke)
-                    .wait()
-                    .map_err(|e| anyhow!("declaring the link's node: {e}"))
-            })
-            .collect::<Result<Vec<_>>>()?;
         let dirs = LinkDirection::ALL.map(|which| direction(which, settings, sc, epoch_unix_ns));
         let rows = Arc::new(RowSink {
             csv: Mutex::new((csv, None)),
         });
         let (tx, rx) = sync_channel::<Inbound>(INBOUND_QUEUE);
+        let durable: Durable = Default::default();
         let mut subscribers = Vec::new();
         let mut graph = Vec::new();
         for (i, topics) in [&settings.forward, &settings.reverse]
@@ -229,22 +261,18 @@ impl Link {
         {
             let near = dirs[i].near;
             for topic in topics {
-                let tx = tx.clone();
-                let name: Arc<str> = topic.as_str().into();
+                let hand = forward(tx.clone(), i, topic.as_str().into());
+                let durable = durable.clone();
                 let ke = keys::data_subscription(near, topic);
                 let sub = session
                     .declare_subscriber(&ke)
                     .callback(move |s| {
-                        let _ = tx.send(Inbound::Message {
-                            dir: i,
-                            topic: name.clone(),
-                            key: s.key_expr().as_str().to_string(),
-                            // A copy of its own: a received payload is a slice of
-                            // Zenoh's receive batch, which it would keep alive for the
-                            // whole delay (250 MB held for 3 MB of messages at 20 kHz).
-                            payload: ZBytes::from(s.payload().to_bytes().into_owned()),
-                            attachment: s.attachment().cloned(),
-                        });
+                        let through_history = durable
+                            .read()
+                            .is_ok_and(|d| d.contains(s.key_expr().as_str()));
+                        if !through_history {
+                            hand(s)
+                        }
                     })
                     .wait()
                     .map_err(|e| anyhow!("subscribing to {ke}: {e}"))?;
@@ -280,6 +308,18 @@ impl Link {
                 .map_err(|e| anyhow!("watching the graph {pattern}: {e}"))?;
             graph.push(sub);
         }
+        // The node last: once the graph shows it, its subscriptions are in place.
+        let node_tokens = nodes
+            .iter()
+            .map(|n| {
+                let ke = keys::node_token(n).map_err(|e| anyhow!("{e}"))?;
+                session
+                    .liveliness()
+                    .declare_token(ke)
+                    .wait()
+                    .map_err(|e| anyhow!("declaring the link's node: {e}"))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let schedulers = dirs
             .iter()
             .map(|d| {
@@ -297,6 +337,9 @@ impl Link {
                 far: [HashMap::new(), HashMap::new()],
                 dirs: dirs.clone(),
                 rows: rows.clone(),
+                tx: tx.clone(),
+                durable,
+                history: Vec::new(),
             };
             std::thread::Builder::new()
                 .name("link-inbound".into())
