@@ -47,31 +47,22 @@ fn ros_type(dds: &str) -> String {
 /// The graph an outside node sees: both nodes in /teleop, our topics with their ROS 2 types.
 fn assert_the_graph_shows_the_run(ctx: &hiroz::context::ZContext) {
     let want_nodes = [("master", "/teleop"), ("slave", "/teleop")];
-    let want_topics = [
-        ("/teleop/master/joint_states", "sensor_msgs/msg/JointState"),
-        ("/teleop/master/tip_pose", "geometry_msgs/msg/PoseStamped"),
-        (
-            "/teleop/master/felt_wrench",
-            "geometry_msgs/msg/WrenchStamped",
-        ),
-        ("/teleop/master/robot_description", "std_msgs/msg/String"),
-        ("/teleop/slave/joint_states", "sensor_msgs/msg/JointState"),
-        ("/teleop/slave/tip_pose", "geometry_msgs/msg/PoseStamped"),
-        (
-            "/teleop/slave/remote_tip_pose",
-            "geometry_msgs/msg/PoseStamped",
-        ),
-        (
-            "/teleop/master/remote_tip_pose",
-            "geometry_msgs/msg/PoseStamped",
-        ),
-        ("/teleop/slave/robot_description", "std_msgs/msg/String"),
-        (
-            "/teleop/slave/contact_wrench",
-            "geometry_msgs/msg/WrenchStamped",
-        ),
-        ("/tf", "tf2_msgs/msg/TFMessage"),
-    ];
+    // Each topic with its type, as `ros2 topic list -t` prints them.
+    let want_topics: Vec<(&str, &str)> = "\
+        /teleop/master/joint_states sensor_msgs/msg/JointState
+        /teleop/master/tip_pose geometry_msgs/msg/PoseStamped
+        /teleop/master/felt_wrench geometry_msgs/msg/WrenchStamped
+        /teleop/master/robot_description std_msgs/msg/String
+        /teleop/master/remote_tip_pose geometry_msgs/msg/PoseStamped
+        /teleop/slave/joint_states sensor_msgs/msg/JointState
+        /teleop/slave/tip_pose geometry_msgs/msg/PoseStamped
+        /teleop/slave/remote_tip_pose geometry_msgs/msg/PoseStamped
+        /teleop/slave/robot_description std_msgs/msg/String
+        /teleop/slave/contact_wrench geometry_msgs/msg/WrenchStamped
+        /tf tf2_msgs/msg/TFMessage"
+        .lines()
+        .filter_map(|l| l.trim().split_once(' '))
+        .collect();
     let started = Instant::now();
     let (nodes, topics) = loop {
         let nodes = ctx.graph().get_node_names();
@@ -241,11 +232,7 @@ fn an_outside_ros2_node_sees_the_arms_and_their_states_equal_the_logs() {
         .unwrap();
 
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    tests::assert_success(&out);
     std::thread::sleep(Duration::from_millis(200));
     let seen = seen.lock().unwrap();
 
@@ -438,9 +425,8 @@ fn data_key_of_token(token: &str, kind: &str) -> Option<String> {
 #[test]
 fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_byte() {
     use hiroz_msgs::builtin_interfaces::Time;
-    use hiroz_msgs::geometry_msgs::{
-        Point, Pose, Quaternion, Twist, Vector3, Wrench, WrenchStamped,
-    };
+    use hiroz_msgs::geometry_msgs::{Point, Pose, Quaternion, Twist, Vector3};
+    use hiroz_msgs::geometry_msgs::{Wrench, WrenchStamped};
     use hiroz_msgs::std_msgs::Header;
     let _rt = realtime_guard();
     let dir = scratch("ros2-device");
@@ -472,10 +458,8 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
             pose: Pose {
                 position: Point { x, y, z: 0.0 },
                 orientation: Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.0,
                     w: 1.0,
+                    ..Default::default()
                 },
             },
         }
@@ -498,17 +482,10 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
     target.publish(&pose("world", f64::NAN, 0.3)).unwrap();
     z.put(&key, vec![0u8, 1, 0, 0, 7]).wait().unwrap();
     std::thread::sleep(Duration::from_millis(1000));
+    let v3 = |x: f64, y: f64| Vector3 { x, y, z: 0.0 };
     let twist = Twist {
-        linear: Vector3 {
-            x: 0.0,
-            y: 0.1,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-        },
+        linear: v3(0.0, 0.1),
+        angular: v3(0.0, 0.0),
     };
     for _ in 0..30 {
         cmd_vel.publish(&twist).unwrap();
@@ -518,16 +495,12 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
     // A haptic device's force: 10 N along x for 0.3 s, then one in a frame that is not world.
     let wrench = |frame: &str, x: f64| WrenchStamped {
         header: Header {
-            stamp: Time { sec: 0, nanosec: 0 },
             frame_id: frame.into(),
+            ..Default::default()
         },
         wrench: Wrench {
-            force: Vector3 { x, y: 0.0, z: 0.0 },
-            torque: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-            },
+            force: v3(x, 0.0),
+            torque: v3(0.0, 0.0),
         },
     };
     for _ in 0..30 {
@@ -537,13 +510,7 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
     push.publish(&wrench("tool0", 10.0)).unwrap();
     std::thread::sleep(Duration::from_millis(500));
     target.publish(&pose("", 0.45, 0.55)).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-
+    tests::assert_success(&child.wait_with_output().unwrap());
     let master = json(&dir.join("master.json"));
     let hand = &master["hand"];
     for (why, n) in [("frame", 2.0), ("value", 1.0), ("cdr", 1.0)] {
@@ -618,11 +585,7 @@ fn several_pairs_each_have_their_own_namespace() {
         assert!(nodes.contains(w), "{w:?} not in the graph: {nodes:?}");
     }
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    tests::assert_success(&out);
     for k in 0..2 {
         for side in ["master", "slave"] {
             let report = json(&dir.join(format!("pair-{k}")).join(format!("{side}.json")));

@@ -281,32 +281,7 @@ impl Link {
             if topics.is_empty() {
                 continue;
             }
-            let tx = tx.clone();
-            let wanted: BTreeSet<String> = topics.iter().cloned().collect();
-            let pattern = keys::graph_of(near);
-            let sub = session
-                .liveliness()
-                .declare_subscriber(&pattern)
-                .history(true)
-                .callback(move |s| {
-                    if s.kind() != zenoh::sample::SampleKind::Put {
-                        return;
-                    }
-                    if let Some((topic, type_name, hash, qos)) =
-                        keys::publisher_in(s.key_expr(), |t| wanted.contains(t), zid)
-                    {
-                        let _ = tx.send(Inbound::Publisher {
-                            dir: i,
-                            topic,
-                            type_name,
-                            hash,
-                            qos,
-                        });
-                    }
-                })
-                .wait()
-                .map_err(|e| anyhow!("watching the graph {pattern}: {e}"))?;
-            graph.push(sub);
+            graph.push(watch_graph(session, i, near, topics, tx.clone())?);
         }
         // The node last: once the graph shows it, its subscriptions are in place.
         let node_tokens = nodes
@@ -399,6 +374,42 @@ impl Link {
         }
         (reports, g.1.clone())
     }
+}
+
+/// Watch `near`'s graph for publishers of `topics` (those already there too), each handed to
+/// the inbound thread as direction `dir`'s.
+fn watch_graph(
+    session: &zenoh::Session,
+    dir: usize,
+    near: u32,
+    topics: &[String],
+    tx: SyncSender<Inbound>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    let zid = session.zid();
+    let wanted: BTreeSet<String> = topics.iter().cloned().collect();
+    let pattern = keys::graph_of(near);
+    session
+        .liveliness()
+        .declare_subscriber(&pattern)
+        .history(true)
+        .callback(move |s| {
+            if s.kind() != zenoh::sample::SampleKind::Put {
+                return;
+            }
+            if let Some((topic, type_name, hash, qos)) =
+                keys::publisher_in(s.key_expr(), |t| wanted.contains(t), zid)
+            {
+                let _ = tx.send(Inbound::Publisher {
+                    dir,
+                    topic,
+                    type_name,
+                    hash,
+                    qos,
+                });
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("watching the graph {pattern}: {e}"))
 }
 
 /// One direction of `settings` on `sc`'s channel, nothing held yet.
