@@ -141,6 +141,11 @@ pub struct LinkDirectionReport {
     pub fates: std::collections::BTreeMap<String, u64>,
     /// Copies republished (duplicates included).
     pub copies_published: u64,
+    /// Of those, copies Zenoh refused to publish (logged).
+    pub publish_errors: u64,
+    /// Messages received whose far side could not be declared (logged): not decided, not in
+    /// `channel.csv`, so `received` = the fates' sum + this.
+    pub unroutable: u64,
     /// The most bytes held at once.
     pub held_peak_bytes: u64,
     /// The most messages held at once.

@@ -196,6 +196,9 @@ fn ros2_messages_cross_the_link_at_the_models_due_times_byte_for_byte() {
     let summary: LinkSummary =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert!(summary.completed, "{}", summary.reason);
+    for d in [&summary.forward, &summary.reverse] {
+        assert_eq!((d.unroutable, d.publish_errors), (0, 0), "{d:?}");
+    }
     let rows: Vec<LinkRecord> = runfolder::files::read_csv(&dir.join("channel.csv")).unwrap();
     let sc = runfolder::scenario::ScenarioArgs {
         scenario: Some(dir.join("scenario.toml")),

@@ -18,7 +18,6 @@ use zenoh::Wait;
 use zenoh_ext::AdvancedPublisherBuilderExt as _;
 
 /// The inbound thread: declares what the far side needs, decides each message, holds it.
-#[allow(non_camel_case_types)]
 pub(super) struct Intake {
     pub(super) session: zenoh::Session,
     pub(super) nodes: [NodeEntity; 2],
@@ -189,7 +188,13 @@ impl Intake {
             Some(f) => f.clone(),
             None => match self.far(dir, topic, type_name, hash, QosProfile::default()) {
                 Some(f) => f,
-                None => return,
+                None => {
+                    // Its far side could not be declared (logged): counted, not decided.
+                    let mut st = self.dirs[dir].lock();
+                    st.received += 1;
+                    st.unroutable += 1;
+                    return;
+                }
             },
         };
         let d = self.dirs[dir].clone();

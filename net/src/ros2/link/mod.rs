@@ -139,6 +139,7 @@ pub(crate) struct State {
     fates: BTreeMap<&'static str, u64>,
     copies_published: u64,
     publish_errors: u64,
+    unroutable: u64,
     errors_us: TimingSeries,
     topics: BTreeMap<String, TopicStats>,
 }
@@ -447,6 +448,7 @@ fn direction(
             fates: ALL_FATES.iter().map(|f| (fate_name(*f), 0)).collect(),
             copies_published: 0,
             publish_errors: 0,
+            unroutable: 0,
             errors_us: TimingSeries::new(),
             topics: topics
                 .iter()
@@ -498,6 +500,8 @@ fn report(st: &State) -> LinkDirectionReport {
         received: st.received,
         fates: st.fates.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         copies_published: st.copies_published,
+        publish_errors: st.publish_errors,
+        unroutable: st.unroutable,
         held_peak_bytes: st.peak_bytes,
         held_peak_messages: st.peak_copies,
         error_us: st.errors_us.spread(),
