@@ -63,6 +63,35 @@ pub enum LinkFate {
     OverBudget,
 }
 
+impl LinkFate {
+    /// Every fate, in the order they are declared.
+    pub const ALL: [LinkFate; 8] = [
+        LinkFate::Delivered,
+        LinkFate::LostRandom,
+        LinkFate::LostOutage,
+        LinkFate::LostQueue,
+        LinkFate::LostTrace,
+        LinkFate::Corrupted,
+        LinkFate::InFlight,
+        LinkFate::OverBudget,
+    ];
+
+    /// The name in `channel.csv` and `summary.json` (the model's fates keep theirs,
+    /// [`Fate::name`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkFate::OverBudget => "over-budget",
+            LinkFate::Delivered => Fate::Delivered.name(),
+            LinkFate::LostRandom => Fate::LostRandom.name(),
+            LinkFate::LostOutage => Fate::LostOutage.name(),
+            LinkFate::LostQueue => Fate::LostQueue.name(),
+            LinkFate::LostTrace => Fate::LostTrace.name(),
+            LinkFate::Corrupted => Fate::Corrupted.name(),
+            LinkFate::InFlight => Fate::InFlight.name(),
+        }
+    }
+}
+
 impl From<Fate> for LinkFate {
     fn from(f: Fate) -> LinkFate {
         match f {
@@ -181,4 +210,22 @@ pub struct LinkSummary {
     pub forward: LinkDirectionReport,
     /// `--reverse-topic`s.
     pub reverse: LinkDirectionReport,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_fate_is_named_as_its_csv_column_spells_it() {
+        for f in LinkFate::ALL {
+            assert_eq!(
+                serde_json::to_string(&f).unwrap(),
+                format!("\"{}\"", f.name())
+            );
+        }
+        for f in Fate::ALL {
+            assert_eq!(LinkFate::from(f).name(), f.name());
+        }
+    }
 }

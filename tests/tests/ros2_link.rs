@@ -141,6 +141,9 @@ fn ros2_messages_cross_the_link_at_the_models_due_times_byte_for_byte() {
     let raw = |key: String| z.declare_publisher(key).wait().unwrap();
     let image = raw(format!("3/camera/image_raw/{IMAGE}"));
     let mystery = raw(format!("3/mystery/{MYSTERY}"));
+    // The router learns of this test's own recording subscriptions on its own time: without a
+    // moment's wait the first messages could reach the link but not the recorder.
+    std::thread::sleep(Duration::from_millis(500));
     let started = Instant::now();
     let mut k: i64 = 0;
     while started.elapsed() < Duration::from_secs(3) {

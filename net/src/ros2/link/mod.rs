@@ -147,7 +147,7 @@ pub(crate) struct State {
 impl State {
     /// Count a message's settled fate.
     fn settle(&mut self, row: &LinkRecord) {
-        *self.fates.entry(fate_name(row.fate)).or_default() += 1;
+        *self.fates.entry(row.fate.name()).or_default() += 1;
         if row.fate == LinkFate::Delivered {
             if let Some(t) = self.topics.get_mut(&row.topic) {
                 t.delivered += 1;
@@ -445,7 +445,7 @@ fn direction(
             peak_copies: 0,
             stopping: false,
             received: 0,
-            fates: ALL_FATES.iter().map(|f| (fate_name(*f), 0)).collect(),
+            fates: LinkFate::ALL.iter().map(|f| (f.name(), 0)).collect(),
             copies_published: 0,
             publish_errors: 0,
             unroutable: 0,
@@ -457,31 +457,6 @@ fn direction(
         }),
         wake: Condvar::new(),
     })
-}
-
-/// The fates a direction counts, in `channel.csv`'s names.
-const ALL_FATES: [LinkFate; 8] = [
-    LinkFate::Delivered,
-    LinkFate::LostRandom,
-    LinkFate::LostOutage,
-    LinkFate::LostQueue,
-    LinkFate::LostTrace,
-    LinkFate::Corrupted,
-    LinkFate::InFlight,
-    LinkFate::OverBudget,
-];
-
-fn fate_name(f: LinkFate) -> &'static str {
-    match f {
-        LinkFate::Delivered => "delivered",
-        LinkFate::LostRandom => "lost-random",
-        LinkFate::LostOutage => "lost-outage",
-        LinkFate::LostQueue => "lost-queue",
-        LinkFate::LostTrace => "lost-trace",
-        LinkFate::Corrupted => "corrupted",
-        LinkFate::InFlight => "in-flight",
-        LinkFate::OverBudget => "over-budget",
-    }
 }
 
 fn report(st: &State) -> LinkDirectionReport {
@@ -505,23 +480,5 @@ fn report(st: &State) -> LinkDirectionReport {
         held_peak_bytes: st.peak_bytes,
         held_peak_messages: st.peak_copies,
         error_us: st.errors_us.spread(),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_counted_fates_are_named_as_channel_csv_names_them() {
-        for f in ALL_FATES {
-            assert_eq!(
-                serde_json::to_string(&f).unwrap(),
-                format!("\"{}\"", fate_name(f))
-            );
-        }
-        for f in common::channel::Fate::ALL {
-            assert_eq!(fate_name(LinkFate::from(f)), f.name());
-        }
     }
 }
