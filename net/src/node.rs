@@ -6,6 +6,7 @@ use crate::session::ZenohArgs;
 use crate::wire::ClockMode;
 use anyhow::Result;
 use common::scenario::Ros2Config;
+use common::Side;
 use runfolder::scenario::ScenarioArgs;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -118,6 +119,21 @@ impl NodeArgs {
         }
         Ok(Some(config))
     }
+}
+
+/// Refuse (exit 2) what an arm outside the program (`plant = "ros2"`) cannot do: a robot
+/// does not wait for a lockstep grant.
+pub fn check_plants(sc: &common::scenario::Scenario, clock: ClockMode) -> Result<()> {
+    let outside = [Side::Master, Side::Slave]
+        .into_iter()
+        .find(|s| sc.side(*s).plant.robot().is_some());
+    if let (Some(side), ClockMode::Lockstep) = (outside, clock) {
+        return Err(runfolder::exit::BadInput(format!(
+            "{side}.plant = \"ros2\" with --clock lockstep: a robot does not wait for virtual time (run it in real time)"
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// A run's ROS 2 settings, for every program and for `teleop run` alike: the scenario's

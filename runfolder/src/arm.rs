@@ -162,6 +162,39 @@ pub struct ArmReport {
     /// The arm's ROS 2 node (`[ros2]` or `--ros2`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ros2: Option<Ros2Report>,
+    /// The arm outside the program (`plant = "ros2"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<PlantReport>,
+}
+
+/// `plant` of `<side>.json`: an arm outside the program, over ROS 2 (`plant = "ros2"`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlantReport {
+    /// Where its joint states came from.
+    pub joint_states: String,
+    /// Where its efforts went.
+    pub commands: String,
+    /// The bound past which a state counts as an outage, s.
+    pub max_state_age_s: f64,
+    /// Joint states that arrived.
+    pub states_received: u64,
+    /// Refused, by reason (`cdr`, `names`, `lengths`, `value`): never applied.
+    pub states_refused: std::collections::BTreeMap<String, u64>,
+    /// Ticks that ran on a measured state (fresh or held, within the bound).
+    pub measured_ticks: u64,
+    /// Ticks whose newest state was older than the bound, or that had none: outages of the
+    /// plant (`[link] on_outage` applied).
+    pub outage_ticks: u64,
+    /// The plant's outages (runs of such ticks).
+    pub outages: u64,
+    /// The newest state's age at each tick that had one (its stamp to the tick), ms.
+    pub state_age_ms: crate::timing::Spread,
+    /// Effort commands published, one per tick.
+    pub commands_published: u64,
+    /// Commands dropped because the publishing thread's queue was full.
+    pub commands_dropped: u64,
+    /// Puts that failed.
+    pub command_errors: u64,
 }
 
 /// `ros2` of `<side>.json`: what the arm's ROS 2 node published.

@@ -233,7 +233,11 @@ pub struct OfflineComparison {
     /// depart from its twin.
     #[serde(default)]
     pub late_samples: u64,
-    /// `identical`, `within-tolerance` or `outside` (`common::metrics::judge_twin`).
+    /// An arm was outside the program (`plant = "ros2"`): the twin is the model of it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub external_plant: bool,
+    /// `identical`, `within-tolerance`, `external-plant` or `outside`
+    /// (`common::metrics::judge_twin`).
     pub verdict: TwinVerdict,
     /// Why `outside`, if it is.
     pub verdict_reason: Option<String>,
@@ -249,6 +253,7 @@ impl OfflineComparison {
             rows_differing: self.rows_differing,
             channel_differing: self.channel_differing,
             max_deviation_m: self.max_deviation_m,
+            external_plant: self.external_plant,
         }
     }
 }
@@ -302,6 +307,10 @@ pub struct RunSummary {
     /// Peak resident memory of the process that judged the run and wrote this summary
     /// (`teleop run` or `teleop collect`), MB.
     pub peak_rss_mb: f64,
+    /// The arms outside the program (`plant = "ros2"`), by side: their `<side>.json`'s
+    /// `plant` (state age, outages, commands).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub plants: std::collections::BTreeMap<String, crate::arm::PlantReport>,
 }
 
 /// The summary of a run that did not finish: why, and which programs left a report.

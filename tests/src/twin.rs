@@ -128,6 +128,7 @@ pub fn judge_against(
         rows_differing: c.rows_differing,
         channel_differing: 0,
         max_deviation_m: c.max_deviation_m,
+        external_plant: false,
     };
     (c, judge_twin(&figures))
 }

@@ -27,6 +27,8 @@ pub struct TwinFigures {
     pub channel_differing: u64,
     /// Largest distance between the run's and the twin's positions (either arm), m.
     pub max_deviation_m: f64,
+    /// An arm is outside the program (`plant = "ros2"`): the twin is the model of it.
+    pub external_plant: bool,
 }
 
 /// How a distributed run stands against its offline twin.
@@ -38,7 +40,11 @@ pub enum TwinVerdict {
     /// Real time with late samples: every sample's fate equal and the positions within
     /// [`REAL_TIME_TOLERANCE_M`].
     WithinTolerance,
-    /// Neither (the reason says why).
+    /// An arm is outside the program (`plant = "ros2"`), so the twin is the model of it: the
+    /// channel equal, the deviation from the model reported, not judged (the test of the
+    /// outside loop judges it against its measured tolerance).
+    ExternalPlant,
+    /// None of these (the reason says why).
     Outside,
 }
 
@@ -57,6 +63,9 @@ pub fn judge_twin(f: &TwinFigures) -> Result<TwinVerdict, String> {
             "{} samples' fates differ from the channel model's",
             f.channel_differing
         ));
+    }
+    if f.external_plant {
+        return Ok(TwinVerdict::ExternalPlant);
     }
     if f.rows_differing == 0 {
         return Ok(TwinVerdict::Identical);
@@ -93,9 +102,10 @@ mod tests {
             rows_differing: 0,
             channel_differing: 0,
             max_deviation_m: 0.0,
+            external_plant: false,
         };
         let tol = REAL_TIME_TOLERANCE_M;
-        let cases: [(&str, TwinFigures, Result<TwinVerdict, ()>); 8] = [
+        let cases: [(&str, TwinFigures, Result<TwinVerdict, ()>); 10] = [
             ("identical", same, Ok(TwinVerdict::Identical)),
             (
                 "lockstep identical",
@@ -150,6 +160,25 @@ mod tests {
                     ..same
                 },
                 Ok(TwinVerdict::WithinTolerance),
+            ),
+            (
+                "an outside arm, far from its model",
+                TwinFigures {
+                    rows_differing: 9,
+                    max_deviation_m: 0.01,
+                    external_plant: true,
+                    ..same
+                },
+                Ok(TwinVerdict::ExternalPlant),
+            ),
+            (
+                "an outside arm, incomplete",
+                TwinFigures {
+                    completed: false,
+                    external_plant: true,
+                    ..same
+                },
+                Err(()),
             ),
             (
                 "late, beyond",

@@ -12,6 +12,7 @@ mod files;
 mod hand;
 mod layer;
 mod overrides;
+mod plant;
 mod presets;
 mod raw;
 mod ros2;
@@ -23,6 +24,7 @@ pub use coupling::{
 };
 pub use files::{parse_trace_csv, resolve_files};
 pub use overrides::apply_override;
+pub use plant::{check_topic, PlantKind, PlantSource, RawRobot, RobotTopics};
 pub use presets::{link_preset, LINK_PRESETS};
 pub use raw::*;
 pub use ros2::{check_namespace, RawRos2, Ros2Config, DEFAULT_NAMESPACE, MAX_DOMAIN_ID};
@@ -102,6 +104,8 @@ pub struct SideConfig {
     pub gravity_mode: GravityMode,
     /// `a_hat(0)` as configured, N m.
     pub a_hat0: Vec2,
+    /// Where the arm is: integrated here, or a robot over ROS 2.
+    pub plant: PlantSource,
 }
 
 impl SideConfig {

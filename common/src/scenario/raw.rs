@@ -166,10 +166,17 @@ pub struct RawRun {
 pub struct RawSide {
     /// Initial end-effector position, m (at rest, elbow branch `q2 in (0, pi)`).
     pub x0_m: [f64; 2],
+    /// Where the arm is: `model` (integrated in the program, the default) or `ros2` (outside
+    /// it: a robot or a simulator over ROS 2, `[<side>.robot]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<super::PlantKind>,
     /// The true arm.
     pub arm: RawArm,
     /// The controller half.
     pub controller: RawController,
+    /// `[<side>.robot]`: the topics of an arm outside the program (`plant = "ros2"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<super::RawRobot>,
 }
 
 /// `[<side>.arm]`.

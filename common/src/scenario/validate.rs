@@ -55,6 +55,7 @@ impl Scenario {
         }
         let mut master = side_config(Side::Master, &raw.master)?;
         let mut slave = side_config(Side::Slave, &raw.slave)?;
+        super::plant::check_external(&raw, &master.plant, &slave.plant)?;
         let (channel, tm, ts) = channel_and_delays(&raw, dt_s)?;
         // The channel's round trip, jitter included (the bounds (11) uses).
         let round_trip_s = super::round_trip_bound_s(&tm, &ts, &channel);
@@ -78,7 +79,12 @@ impl Scenario {
                     .fold(0.0, f64::max)
             }
         };
-        let ros2 = raw.ros2.as_ref().map(|r| r.validate(dt_s)).transpose()?;
+        let mut ros2 = raw.ros2.as_ref().map(|r| r.validate(dt_s)).transpose()?;
+        if ros2.is_none() && (master.plant.robot().is_some() || slave.plant.robot().is_some()) {
+            // An arm outside is reached over ROS 2: its program's node is on, as `[ros2]`'s
+            // defaults make it.
+            ros2 = Some(super::RawRos2::default().validate(dt_s)?);
+        }
         let link = LinkConfig {
             timeout_s,
             on_outage: raw.link.on_outage,
@@ -232,6 +238,7 @@ fn side_config(side: Side, raw: &RawSide) -> Result<SideConfig, ScenarioError> {
         },
         gravity_mode: c.gravity,
         a_hat0,
+        plant: super::plant::plant_source(side, raw.plant, raw.robot.as_ref())?,
     })
 }
 

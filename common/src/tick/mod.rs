@@ -57,6 +57,9 @@ pub struct ArmLoop {
     /// A recorded session (the master of `[operator] kind = "recorded"`): the targets and
     /// the ticks they take effect, and the next one due.
     hand: Option<(crate::hand::Recording, usize)>,
+    /// An arm outside the program ([`ArmLoop::measure`]) whose state is too old: in `damp`
+    /// mode the arm is decoupled as while the link is lost.
+    plant_lost: bool,
 }
 
 /// What the coupling law keeps from tick to tick.
@@ -102,6 +105,7 @@ impl ArmLoop {
                 (crate::hand::Hand::Recorded(r), Side::Master) => Some((r.clone(), 0)),
                 _ => None,
             },
+            plant_lost: false,
         }
     }
 
@@ -179,6 +183,26 @@ impl ArmLoop {
         self.arm.controller.law
     }
 
+    /// An arm outside the program (`plant = "ros2"`): its measured joint state for the coming
+    /// tick takes the place of the model's (the estimate `a_hat` stays the loop's). The step
+    /// [`ArmLoop::finish`] then takes is the model's prediction, which carries `a_hat`'s
+    /// law over the step and is overwritten by the next measurement.
+    pub fn measure(&mut self, q_rad: Vec2, qd_rad_s: Vec2) {
+        let y = &mut self.state.0;
+        y[0] = q_rad[0];
+        y[1] = q_rad[1];
+        y[2] = qd_rad_s[0];
+        y[3] = qd_rad_s[1];
+        self.frame = frame_of(&self.arm, &self.state);
+    }
+
+    /// Mark the outside arm's state as too old (or fresh again) for the coming tick: in
+    /// `damp` mode a lost plant decouples the arm as a lost link does; in `hold` the
+    /// controller keeps running on the newest state it has.
+    pub fn set_plant_lost(&mut self, lost: bool) {
+        self.plant_lost = lost;
+    }
+
     /// Start tick `i`: check the state and return the sample to publish (the law's payload:
     /// position, velocity, wave, input energy).
     pub fn begin(&self, i: u64) -> Result<Sample, NonFinite> {
@@ -231,7 +255,7 @@ impl ArmLoop {
         let link = self.monitor.check(t);
         let link_change = (link != self.link).then_some((self.link, link));
         self.link = link;
-        let decoupled = self.damp && link == LinkState::Lost;
+        let decoupled = self.damp && (link == LinkState::Lost || self.plant_lost);
         // The inputs the law uses over this step: the held sample, or in `damp` mode while the
         // link is lost the arm's own state, which switches the coupling off.
         let (mut input, wave_out) = self.step_input(&held, decoupled);
@@ -308,6 +332,7 @@ impl ArmLoop {
             row,
             snapshot,
             link_change,
+            effort_nm: self.arm.controller.paper_torque(out.tau_nm),
         }
     }
 

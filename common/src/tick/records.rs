@@ -110,6 +110,9 @@ pub struct TickOutcome {
     pub snapshot: Option<Snapshot>,
     /// The link state, if it changed at this tick: `(before, now)`.
     pub link_change: Option<(LinkState, LinkState)>,
+    /// The joint torque the actuators apply over the step from this tick, `u` (as
+    /// [`Snapshot::effort_nm`]): what an arm outside the program is commanded, N m.
+    pub effort_nm: Vec2,
 }
 
 /// What an arm is doing at one tick, joint space included: what a ROS 2 node publishes

@@ -103,6 +103,7 @@ impl<'a> ArmNode<'a> {
         let sc = &loaded.scenario;
         let keys = Keys::new(&args.session)?;
         args.check()?;
+        crate::node::check_plants(sc, args.clock)?;
         let stop = StopFlag::install()?;
         let lockstep = (args.clock == ClockMode::Lockstep)
             .then(|| Arc::new(Lockstep::new(Duration::from_secs_f64(args.stall_timeout_s))));
@@ -156,12 +157,21 @@ impl<'a> ArmNode<'a> {
         let ros2 = match ros2 {
             Some(c) => {
                 let (urdf, chain) = common::chain::planar::side_robot(side, &sc.side(side).arm);
-                let robot = ros2::Robot { urdf, chain };
+                let outside = sc.side(side).plant.robot().cloned();
+                let robot = ros2::Robot {
+                    urdf,
+                    chain,
+                    outside,
+                };
                 let hand = hand.as_ref().map(hand::LiveHand::inbox);
                 Some(Ros2Node::start(side, &c, zenoh_config, robot, hand)?)
             }
             None => None,
         };
+        let mut ros2 = ros2;
+        if let Some(robot) = ros2.as_mut().and_then(Ros2Node::robot) {
+            robot.wait_for_first_state(Duration::from_secs_f64(args.start_timeout_s), &stop)?;
+        }
         let receipts = start::Receipts::watch(&session, &keys, &args.session)?;
         let (epoch, token) = start::arm_wait_for_start(
             &session,
@@ -267,6 +277,10 @@ impl<'a> ArmNode<'a> {
     /// finish; `Err` says why the loop must stop.
     fn tick(&mut self, i: u64, lateness_ns: u64, ran: &mut Ran) -> Result<(), String> {
         let (sc, side) = (&self.loaded.scenario, self.side);
+        let robot = self.ros2.as_mut().and_then(Ros2Node::robot);
+        if let Some(change) = robot.and_then(|r| r.tick(self.clock.now_unix_ns(), &mut ran.arm)) {
+            log_plant_change(&mut self.telemetry, sc, side, ran.arm.t_s(i), change);
+        }
         let sample = ran.arm.begin(i).map_err(|e| e.to_string())?;
         let payload = encode(&StateMsg::of(
             &self.args.session,
@@ -294,6 +308,11 @@ impl<'a> ArmNode<'a> {
         }
         let held = self.inbox.lock().expect("inbox lock").release(t);
         let out = ran.arm.finish(i, held);
+        if let Some(robot) = self.ros2.as_mut().and_then(Ros2Node::robot) {
+            if i < sc.steps {
+                robot.command(out.effort_nm);
+            }
+        }
         if let Some(change) = out.link_change {
             log_link_change(&mut self.telemetry, sc, side, t, change);
         }
@@ -374,6 +393,8 @@ impl ArmNode<'_> {
             );
         }
         drop(token);
+        let (ros2_report, plant) = ros2.map(Ros2Node::finish).unzip();
+        let plant = plant.flatten();
         let ticks = arm.stepped();
         let report = ArmReport {
             side: side.name().to_string(),
@@ -399,7 +420,8 @@ impl ArmNode<'_> {
             port: arm.energy().into(),
             hand: hand.map(|h| h.finish()).transpose()?,
             ended_early_at_tick: (arm.last_tick() < sc.steps).then(|| arm.last_tick()),
-            ros2: ros2.map(Ros2Node::finish),
+            ros2: ros2_report,
+            plant,
         };
         rows.finish()?;
         runfolder::files::write_json(&args.out.join(format!("{}.json", side.name())), &report)?;
@@ -437,6 +459,29 @@ impl Ran {
             reason: Some(reason),
         }
     }
+}
+
+/// Say when the outside arm's state is too old (`lost`) or fresh again.
+fn log_plant_change(telemetry: &mut Telemetry, sc: &Scenario, side: Side, t: f64, lost: bool) {
+    let bound = sc
+        .side(side)
+        .plant
+        .robot()
+        .map_or(0.0, |r| r.max_state_age_s);
+    let (level, what) = if lost {
+        let doing = if sc.link.on_outage == OnOutage::Damp {
+            "damping and gravity only"
+        } else {
+            "holding the newest state"
+        };
+        (
+            LogLevel::Warning,
+            format!("no joint state newer than {bound} s: {doing}"),
+        )
+    } else {
+        (LogLevel::Info, "joint states back, tracking again".into())
+    };
+    telemetry.log(t, level, format!("{side}: plant at t = {t:.3} s: {what}"));
 }
 
 /// Say when the arm's input is lost or back.

@@ -29,6 +29,7 @@
 pub mod link;
 pub mod messages;
 pub mod operator;
+pub mod plant;
 
 use crate::arm_node::hand::HandInbox;
 use anyhow::{anyhow, Context, Result};
@@ -38,7 +39,7 @@ use common::tick::Snapshot;
 use common::Side;
 use hiroz::qos::{QosDurability, QosHistory, QosProfile, QosReliability};
 use hiroz::Builder;
-use runfolder::arm::Ros2Report;
+use runfolder::arm::{PlantReport, Ros2Report};
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
@@ -60,6 +61,8 @@ pub struct Robot {
     pub urdf: String,
     /// Its chain from base to tip.
     pub chain: Chain,
+    /// The arm itself outside the program (`plant = "ros2"`): its topics.
+    pub outside: Option<common::scenario::RobotTopics>,
 }
 
 /// The loop's end of the node.
@@ -68,6 +71,7 @@ pub struct Ros2Node {
     thread: Option<JoinHandle<Ros2Report>>,
     dropped: u64,
     every: u64,
+    robot: Option<plant::RobotPort>,
 }
 
 /// The topics of `side`'s node, relative to its namespace (and `/tf`, absolute).
@@ -96,7 +100,11 @@ impl Ros2Node {
         robot: Robot,
         hand: Option<HandInbox>,
     ) -> Result<Ros2Node> {
-        let Robot { urdf, chain } = robot;
+        let Robot {
+            urdf,
+            chain,
+            outside,
+        } = robot;
         // Transient local needs timestamps on the publisher's samples (rmw_zenoh's own config
         // turns them on too).
         zenoh
@@ -143,6 +151,16 @@ impl Ros2Node {
             .publish(&hiroz_msgs::std_msgs::String { data: urdf })
             .map_err(|e| err(&description, e))?;
         let operator = hand.map(|h| operator::subscribe(&node, h)).transpose()?;
+        let robot = match &outside {
+            Some(topics) => {
+                let joints = topics.joints.clone().unwrap_or_else(|| {
+                    let name = |i: usize| chain.bodies[i].joint.clone();
+                    [name(0), name(1)]
+                });
+                Some(plant::RobotPort::start(&node, topics, joints)?)
+            }
+            None => None,
+        };
         let (queue, snapshots) = sync_channel::<(Snapshot, Stamps)>(QUEUE);
         let thread = std::thread::Builder::new()
             .name(format!("{side}-ros2"))
@@ -187,6 +205,7 @@ impl Ros2Node {
             thread: Some(thread),
             dropped: 0,
             every: config.every,
+            robot,
         })
     }
 
@@ -207,8 +226,14 @@ impl Ros2Node {
         }
     }
 
-    /// Let the node publish what it holds and close it.
-    pub fn finish(mut self) -> Ros2Report {
+    /// The arm outside the program, if it is.
+    pub fn robot(&mut self) -> Option<&mut plant::RobotPort> {
+        self.robot.as_mut()
+    }
+
+    /// Let the node publish what it holds and close it; and what the outside arm did.
+    pub fn finish(mut self) -> (Ros2Report, Option<PlantReport>) {
+        let plant = self.robot.take().map(plant::RobotPort::finish);
         drop(self.queue.take());
         let mut stats = self
             .thread
@@ -216,6 +241,6 @@ impl Ros2Node {
             .and_then(|t| t.join().ok())
             .unwrap_or_default();
         stats.dropped += self.dropped;
-        stats
+        (stats, plant)
     }
 }

@@ -251,6 +251,13 @@ pub fn run(args: RunArgs) -> Result<()> {
             );
         }
     }
+    net::node::check_plants(sc, args.clock)?;
+    if args.pairs > 1 && (sc.master.plant.robot().is_some() || sc.slave.plant.robot().is_some()) {
+        return Err(runfolder::exit::BadInput(
+            "--pairs with an arm outside the program (plant = \"ros2\"): pairs would share the one robot".into(),
+        )
+        .into());
+    }
     if net::node::ros2_settings(sc, args.ros2, args.tls.is_some())?.is_some()
         && args.port.is_none()
         && std::net::TcpListener::bind(("127.0.0.1", ROS2_ROUTER_PORT)).is_err()
@@ -430,8 +437,32 @@ pub(crate) fn print_run_summary(s: &RunSummary) {
             }
         );
     }
+    for (side, p) in &s.plants {
+        println!(
+            "  {side} arm outside (ROS 2, {} -> {}): state age p50 {:.2} ms p99 {:.2} ms max {:.1} ms; {} ticks past {} s ({} outages); {} states, {} refused; {} commands, {} dropped",
+            p.joint_states,
+            p.commands,
+            p.state_age_ms.p50,
+            p.state_age_ms.p99,
+            p.state_age_ms.max,
+            p.outage_ticks,
+            p.max_state_age_s,
+            p.outages,
+            p.states_received,
+            p.states_refused.values().sum::<u64>(),
+            p.commands_published,
+            p.commands_dropped
+        );
+    }
     let c = &s.offline_comparison;
-    if c.identical && c.channel_identical {
+    if c.external_plant {
+        println!(
+            "  against the built-in model of the outside arm (the offline sampled-delay run): max deviation {:.3} mm, RMS error ratio {:.4}; {} sample fates differ",
+            c.max_deviation_m * 1e3,
+            c.rms_error_ratio,
+            c.channel_differing
+        );
+    } else if c.identical && c.channel_identical {
         println!("  against the offline sampled-delay run: identical (every row bit for bit, every sample's fate)");
     } else {
         println!(

@@ -78,6 +78,7 @@ pub fn summarize(
         rms_error_ratio: metrics.tracking.rms_m / cmp.offline_metrics.tracking.rms_m,
         offline_rms_m: cmp.offline_metrics.tracking.rms_m,
         late_samples: m_rep.inbox.late + s_rep.inbox.late,
+        external_plant: sc.master.plant.robot().is_some() || sc.slave.plant.robot().is_some(),
         verdict: common::metrics::TwinVerdict::Outside,
         verdict_reason: None,
     };
@@ -115,6 +116,10 @@ pub fn summarize(
         secure: c_rep.secure,
         provenance: Provenance::of(loaded),
         peak_rss_mb: runfolder::process::peak_rss_mb(),
+        plants: [&m_rep, &s_rep]
+            .into_iter()
+            .filter_map(|r| Some((r.side.clone(), r.plant.clone()?)))
+            .collect(),
     };
     Ok(summary)
 }
