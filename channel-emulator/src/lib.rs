@@ -48,11 +48,20 @@ pub fn run(args: EmulatorArgs) -> Result<()> {
     let clock = Arc::new(SystemClock::new(args.node.sleep));
     // The live view first: an address that cannot be bound is bad input, before any waiting.
     let (live, forward) = live_view(&args, &loaded)?;
-    let session = net::session::open(args.node.zenoh.config(
-        Identity::ChannelEmulator,
-        &[],
-        &[DEFAULT_ENDPOINT],
-    )?)?;
+    let mut config = args
+        .node
+        .zenoh
+        .config(Identity::ChannelEmulator, &[], &[DEFAULT_ENDPOINT])?;
+    if let (Some(_), Some(r)) = (&args.node.zenoh.tls, args.node.ros2(&loaded.scenario)?) {
+        // The arms' ROS 2 nodes come through here too: their rules join the emulator's.
+        let mut acl = net::secure::acl(Identity::ChannelEmulator);
+        let scope = net::ros2::secure::Ros2Scope::of(&loaded.scenario, &r);
+        net::ros2::secure::add_to_emulator(&mut acl, &scope);
+        config
+            .insert_json5("access_control", &acl.to_string())
+            .map_err(|e| anyhow::anyhow!("ROS 2 access control: {e}"))?;
+    }
+    let session = net::session::open(config)?;
     let input_counts = live.as_ref().and_then(|l| l.inputs.clone());
     if let (Some(rx), Some((name, _))) = (forward, sessions.first()) {
         forward_inputs(&session, name, rx)?;

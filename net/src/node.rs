@@ -108,7 +108,7 @@ impl NodeArgs {
 
     /// The run's ROS 2 settings ([`ros2_settings`]) with `--ros2-namespace` applied.
     pub fn ros2(&self, sc: &common::scenario::Scenario) -> Result<Option<Ros2Config>> {
-        let Some(mut config) = ros2_settings(sc, self.ros2, self.zenoh.tls.is_some())? else {
+        let Some(mut config) = ros2_settings(sc, self.ros2)? else {
             return Ok(None);
         };
         if let Some(ns) = &self.ros2_namespace {
@@ -138,13 +138,9 @@ pub fn check_plants(sc: &common::scenario::Scenario, clock: ClockMode) -> Result
 
 /// A run's ROS 2 settings, for every program and for `teleop run` alike: the scenario's
 /// `[ros2]`, or with `--ros2` (`flag`) its defaults, which must fit the scenario's step;
-/// `None`: no ROS 2. Refused (exit 2) in secure mode (`tls`), where the topics would bypass
-/// the access rules.
-pub fn ros2_settings(
-    sc: &common::scenario::Scenario,
-    flag: bool,
-    tls: bool,
-) -> Result<Option<Ros2Config>> {
+/// `None`: no ROS 2. In secure mode its traffic goes through the access rules of
+/// [`crate::ros2::secure`].
+pub fn ros2_settings(sc: &common::scenario::Scenario, flag: bool) -> Result<Option<Ros2Config>> {
     let bad = |why: String| -> anyhow::Error {
         runfolder::exit::BadInput(format!("ROS 2 ([ros2] or --ros2): {why}")).into()
     };
@@ -155,12 +151,6 @@ pub fn ros2_settings(
             .validate(sc.dt_s)
             .map_err(|e| bad(e.to_string()))?,
     };
-    if tls {
-        return Err(bad(
-            "does not run in secure mode (--tls) yet: its topics would bypass the access rules"
-                .into(),
-        ));
-    }
     Ok(Some(config))
 }
 

@@ -45,15 +45,19 @@ pub enum Identity {
     ChannelEmulator,
     /// A read-only watcher (the live view of `teleop run`).
     Observer,
+    /// A robot outside the program (`plant = "ros2"`): its driver's ROS 2 node, which puts
+    /// its joint states and takes its arm's efforts ([`crate::ros2::secure`]).
+    Robot,
 }
 
 impl Identity {
     /// Every identity `teleop certs` issues a certificate for.
-    pub const ALL: [Identity; 4] = [
+    pub const ALL: [Identity; 5] = [
         Identity::Master,
         Identity::Slave,
         Identity::ChannelEmulator,
         Identity::Observer,
+        Identity::Robot,
     ];
 
     /// The certificate's common name, which is also the file stem and the compose service.
@@ -63,6 +67,7 @@ impl Identity {
             Identity::Slave => "slave",
             Identity::ChannelEmulator => "channel-emulator",
             Identity::Observer => "observer",
+            Identity::Robot => "robot",
         }
     }
 
@@ -79,7 +84,7 @@ impl Identity {
         match self {
             Identity::Master => Some(common::Side::Master),
             Identity::Slave => Some(common::Side::Slave),
-            Identity::ChannelEmulator | Identity::Observer => None,
+            Identity::ChannelEmulator | Identity::Observer | Identity::Robot => None,
         }
     }
 
@@ -186,6 +191,9 @@ pub fn acl(who: Identity) -> Value {
         Identity::ChannelEmulator => emulator_acl(),
         Identity::Master | Identity::Slave => arm_acl(who),
         Identity::Observer => observer_acl(),
+        // The robot's driver is not ours: its own rules are its business. None of our
+        // programs runs as it; this denies everything.
+        Identity::Robot => (Vec::new(), Vec::new(), Vec::new()),
     };
     json!({
         "enabled": true,

@@ -64,11 +64,17 @@ fn plant_node() {
             qd_rad_s: Vec2::zeros(),
         },
     };
-    let ctx = ZContextBuilder::default()
-        .with_router_endpoint(format!("tcp/127.0.0.1:{port}"))
-        .unwrap()
-        .build()
-        .unwrap();
+    let ctx = match std::env::var("PLANT_TLS") {
+        // Secure mode: the run's robot certificate, over QUIC.
+        Ok(dir) => ZContextBuilder::default()
+            .with_zenoh_config(tls_config(port.parse().unwrap(), Path::new(&dir), "robot"))
+            .build(),
+        Err(_) => ZContextBuilder::default()
+            .with_router_endpoint(format!("tcp/127.0.0.1:{port}"))
+            .unwrap()
+            .build(),
+    }
+    .unwrap();
     let node = ctx.create_node("robot").build().unwrap();
     let states = node
         .create_pub::<JointState>("/joint_states")
@@ -79,6 +85,9 @@ fn plant_node() {
     let _commands = node
         .create_sub::<Float64MultiArray>("/effort_controller/commands")
         .build_with_callback(move |m: Float64MultiArray| {
+            if m.data.iter().any(|v| v.abs() >= 400.0) {
+                println!("an effort of 400 N m or more");
+            }
             if m.data.len() == 2 && m.data.iter().all(|v| v.is_finite()) {
                 let first = e.lock().unwrap().replace(Vec2::new(m.data[0], m.data[1]));
                 if first.is_none() {
@@ -128,14 +137,42 @@ fn plant_node() {
     }
 }
 
-/// The plant node's process on the run's `port`; its lines (`up`, `commanded`) come on the
-/// returned receiver.
+/// A Zenoh client's configuration for a secure run on `port`, as `who` of the certificates
+/// in `dir` (TLS settings only).
+fn tls_config(port: u16, dir: &Path, who: &str) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    let q = |p: PathBuf| format!("{:?}", p.canonicalize().unwrap().to_string_lossy());
+    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
+    set("mode", "\"client\"".into());
+    set("scouting/multicast/enabled", "false".into());
+    set("connect/endpoints", format!("[\"quic/127.0.0.1:{port}\"]"));
+    let tls = "transport/link/tls";
+    set(&format!("{tls}/root_ca_certificate"), q(dir.join("ca.pem")));
+    set(&format!("{tls}/enable_mtls"), "true".into());
+    set(
+        &format!("{tls}/connect_certificate"),
+        q(dir.join(format!("{who}.pem"))),
+    );
+    set(
+        &format!("{tls}/connect_private_key"),
+        q(dir.join(format!("{who}.key"))),
+    );
+    c
+}
+
+/// The plant node's process on the run's `port` (in secure mode with the certificates of
+/// `tls`); its lines (`up`, `commanded`) come on the returned receiver.
 fn start_plant(
     port: u16,
     state: &Path,
     sets: &[&str],
+    tls: Option<&Path>,
 ) -> (Child, std::sync::mpsc::Receiver<String>) {
-    let mut child = Command::new(std::env::current_exe().unwrap())
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    if let Some(dir) = tls {
+        cmd.env("PLANT_TLS", dir);
+    }
+    let mut child = cmd
         .args(["plant_node", "--exact", "--ignored", "--nocapture"])
         .env("PLANT_PORT", port.to_string())
         .env("PLANT_STATE", state)
@@ -176,6 +213,11 @@ fn publish_garbage(port: u16) {
         .unwrap()
         .build()
         .unwrap();
+    publish_garbage_as(&ctx);
+}
+
+/// [`publish_garbage`] from `ctx`.
+fn publish_garbage_as(ctx: &hiroz::context::ZContext) {
     let node = ctx.create_node("rogue").build().unwrap();
     let rogue = node
         .create_pub::<JointState>("/joint_states")
@@ -200,13 +242,17 @@ fn publish_garbage(port: u16) {
     }
 }
 
-/// `teleop run` of `sets` into `dir` on a free port, and that port once it is open.
-fn start_run(dir: &Path, sets: &[&str]) -> (Child, u16) {
-    let port = net::session::free_loopback_port(false).unwrap();
+/// `teleop run` of `sets` into `dir` on a free port (in secure mode with the certificates of
+/// `tls`), and that port once it is open.
+fn start_run_as(dir: &Path, sets: &[&str], tls: Option<&Path>) -> (Child, u16) {
+    let port = net::session::free_loopback_port(tls.is_some()).unwrap();
     let mut cmd = Command::new(teleop_bin());
     cmd.current_dir(workspace())
         .args(["run", "--no-plots", "--port", &port.to_string()])
         .args(["--out", dir.to_str().unwrap()]);
+    if let Some(d) = tls {
+        cmd.arg("--tls").arg(d);
+    }
     for s in sets {
         cmd.args(["--set", s]);
     }
@@ -215,6 +261,10 @@ fn start_run(dir: &Path, sets: &[&str]) -> (Child, u16) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    if tls.is_some() {
+        // QUIC: nothing to connect to over TCP; the plant node's client retries.
+        return (child, port);
+    }
     let up = Instant::now();
     while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
         assert!(
@@ -224,6 +274,10 @@ fn start_run(dir: &Path, sets: &[&str]) -> (Child, u16) {
         std::thread::sleep(Duration::from_millis(20));
     }
     (child, port)
+}
+
+fn start_run(dir: &Path, sets: &[&str]) -> (Child, u16) {
+    start_run_as(dir, sets, None)
 }
 
 fn finish_run(run: Child) {
@@ -264,7 +318,7 @@ fn an_outside_robot_closes_the_loop_as_the_built_in_plant_does() {
     let _rt = realtime_guard();
     let dir = scratch("ros2-plant");
     let (run, port) = start_run(&dir, &SETS);
-    let (mut plant, lines) = start_plant(port, &dir.join("robot-state.txt"), &SETS);
+    let (mut plant, lines) = start_plant(port, &dir.join("robot-state.txt"), &SETS, None);
     wait_line(&lines, "commanded", 20);
     publish_garbage(port);
     finish_run(run);
@@ -311,14 +365,14 @@ fn the_loop_survives_the_robots_driver_restarting() {
     ];
     let (run, port) = start_run(&dir, &sets);
     let state = dir.join("robot-state.txt");
-    let (mut plant, lines) = start_plant(port, &state, &sets);
+    let (mut plant, lines) = start_plant(port, &state, &sets, None);
     wait_line(&lines, "commanded", 20);
     std::thread::sleep(Duration::from_secs(3));
     plant.kill().unwrap();
     plant.wait().unwrap();
     let down = Instant::now();
     std::thread::sleep(Duration::from_millis(500));
-    let (mut again, lines) = start_plant(port, &state, &sets);
+    let (mut again, lines) = start_plant(port, &state, &sets, None);
     wait_line(&lines, "commanded", 20);
     let downtime_s = down.elapsed().as_secs_f64();
     finish_run(run);
@@ -369,6 +423,8 @@ fn the_loop_survives_the_robots_driver_restarting() {
 
 #[test]
 fn what_an_outside_arm_cannot_do_is_refused_up_front() {
+    // Not beside a real-time run: four programs starting at once would cost its ticks.
+    let _rt = realtime_guard();
     let dir = scratch("ros2-plant-refused");
     let out = dir.to_str().unwrap();
     let outside = "slave.plant=\"ros2\"";
@@ -377,13 +433,21 @@ fn what_an_outside_arm_cannot_do_is_refused_up_front() {
             vec!["--clock", "lockstep", "--set", outside],
             "a robot does not wait for virtual time",
         ),
-        (vec!["--pairs", "2", "--set", outside], "share the one robot"),
+        (
+            vec!["--pairs", "2", "--set", outside],
+            "share the one robot",
+        ),
         (
             vec!["--set", outside, "--set", "slave.robot.joints=[\"a\"]"],
             "slave.robot.joints",
         ),
         (
-            vec!["--set", outside, "--set", "slave.robot.controller=\"/a//b\""],
+            vec![
+                "--set",
+                outside,
+                "--set",
+                "slave.robot.controller=\"/a//b\"",
+            ],
             "slave.robot.controller",
         ),
     ] {
@@ -418,4 +482,71 @@ fn without_its_robot_an_outside_arm_says_what_it_waited_for() {
         why.contains("no valid joint state on /joint_states") && why.contains("slave/q1"),
         "{why}"
     );
+}
+
+#[test]
+fn in_secure_mode_only_the_robot_puts_states_and_only_the_slave_commands_it() {
+    let _rt = realtime_guard();
+    let dir = scratch("ros2-plant-secure");
+    let certs = scratch("ros2-plant-certs");
+    tests::assert_success(&tests::teleop(&["certs", certs.to_str().unwrap()]));
+    let (run, port) = start_run_as(&dir, &SETS, Some(&certs));
+    let (mut plant, lines) = start_plant(port, &dir.join("robot-state.txt"), &SETS, Some(&certs));
+    wait_line(&lines, "commanded", 30);
+    // The master's and the observer's certificates: garbage states (counted if they got in)
+    // and 500 N m efforts (the robot says so if one gets to it).
+    let forgers: Vec<_> = ["master", "observer"]
+        .iter()
+        .map(|who| {
+            ZContextBuilder::default()
+                .with_zenoh_config(tls_config(port, &certs, who))
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let pubs: Vec<_> = forgers
+        .iter()
+        .map(|ctx| {
+            let n = ctx.create_node("forger").build().unwrap();
+            let p = n
+                .create_pub::<Float64MultiArray>("/effort_controller/commands")
+                .build()
+                .unwrap();
+            (n, p)
+        })
+        .collect();
+    for ctx in &forgers {
+        publish_garbage_as(ctx);
+    }
+    for _ in 0..20 {
+        for (_, p) in &pubs {
+            let forged = Float64MultiArray {
+                data: vec![500.0, 500.0],
+                ..Default::default()
+            };
+            p.publish(&forged).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    finish_run(run);
+    let _ = plant.kill();
+    let _ = plant.wait();
+    let said: Vec<String> = lines.try_iter().collect();
+    assert!(
+        !said.iter().any(|l| l.contains("400 N m")),
+        "a forged effort reached the robot"
+    );
+    let p = assert_the_loop_closed(&dir, 6000.0);
+    assert_eq!(
+        p["states_refused"],
+        serde_json::json!({}),
+        "forged states got in"
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["secure"], true);
+    let dev_m = num(&s["offline_comparison"], "max_deviation_m");
+    println!("secure: {dev_m} m from the model; {p}");
+    // QUIC's way is longer (state age p99 1.9-2.6 ms against about 1 ms plain): 0.68-1.25 mm
+    // from the model seen; held to 3 mm. A forged state or effort is caught above, directly.
+    assert!(dev_m < 3e-3, "{dev_m} m");
 }

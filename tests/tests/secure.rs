@@ -427,3 +427,119 @@ fn only_the_live_view_may_move_the_operators_hand_and_the_observer_sees_the_stat
     );
     tests::assert_run_matches_offline(&json(&dir.join("summary.json")));
 }
+
+/// ROS 2 in secure mode: the arms' nodes reach the run through the emulator over mutual TLS,
+/// and the rules hold for ROS 2 too. An outside hiroz node holding the observer's certificate
+/// sees both nodes in the graph and reads the master's tip poses; nodes holding the slave's and
+/// the observer's certificates publish forged poses on the master's topic, and none arrives,
+/// while every pose a node with the master's certificate publishes there does.
+#[test]
+fn ros2_in_secure_mode_is_read_by_the_observer_and_forged_by_nobody() {
+    use hiroz::Builder;
+    use hiroz_msgs::geometry_msgs::{Point, Pose, PoseStamped};
+    let _rt = realtime_guard();
+    let dir = scratch("secure-ros2");
+    let ours = scratch("secure-ros2-certs");
+    certs(&ours);
+    let port = net::session::free_loopback_port(true).unwrap();
+    let endpoint = format!("quic/127.0.0.1:{port}");
+    let child = Command::new(teleop_bin())
+        .current_dir(workspace())
+        .args(["run", "--no-plots", "--ros2", "--set", "run.duration_s=6.0"])
+        .args(["--port", &port.to_string(), "--tls", ours.to_str().unwrap()])
+        .args(["--out", dir.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    let ca = ours.join("ca.pem");
+    let context = |who: &str| {
+        let (cert, key) = (
+            ours.join(format!("{who}.pem")),
+            ours.join(format!("{who}.key")),
+        );
+        let c = intruder_config("client", &endpoint, &ca, Some((&cert, &key)));
+        hiroz::context::ZContextBuilder::default()
+            .with_zenoh_config(c)
+            .build()
+            .unwrap_or_else(|e| panic!("a ROS 2 node with the {who} certificate: {e}"))
+    };
+    let observer = context("observer");
+    let node = observer.create_node("observer").build().unwrap();
+    let tips: Arc<Mutex<Vec<f64>>> = Arc::default();
+    let t = tips.clone();
+    let _tips = node
+        .create_sub::<PoseStamped>("/teleop/master/tip_pose")
+        .build_with_callback(move |m: PoseStamped| t.lock().unwrap().push(m.pose.position.x))
+        .unwrap();
+    // The slave's and the observer's certificates forge; the master's own may publish its
+    // topic, and does (456 m): the control that shows a put on this topic can arrive.
+    let forgers: Vec<_> = ["slave", "observer", "master"]
+        .iter()
+        .map(|who| context(who))
+        .collect();
+    let forged = PoseStamped {
+        pose: Pose {
+            position: Point {
+                x: 123.0,
+                y: 0.0,
+                z: 0.0,
+            },
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let pubs: Vec<_> = forgers
+        .iter()
+        .map(|ctx| {
+            let n = ctx.create_node("forger").build().unwrap();
+            let p = n
+                .create_pub::<PoseStamped>("/teleop/master/tip_pose")
+                .build()
+                .unwrap();
+            (n, p)
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(1000));
+    let mut own = forged.clone();
+    own.pose.position.x = 456.0;
+    for _ in 0..20 {
+        for (k, (_, p)) in pubs.iter().enumerate() {
+            p.publish(if k == 2 { &own } else { &forged }).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let nodes = observer.graph().get_node_names();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for n in ["master", "slave"] {
+        assert!(
+            nodes.iter().any(|(a, b)| a == n && b == "/teleop"),
+            "/teleop/{n} not in the observer's graph: {nodes:?}"
+        );
+    }
+    let tips = tips.lock().unwrap();
+    println!(
+        "the observer read {} tip poses; graph {nodes:?}",
+        tips.len()
+    );
+    // 100 Hz for the seconds the observer was subscribed (about 5 s): hundreds.
+    assert!(tips.len() > 200, "{}", tips.len());
+    assert!(
+        tips.iter().all(|x| *x != 123.0),
+        "a forged pose got through"
+    );
+    assert_eq!(
+        tips.iter().filter(|x| **x == 456.0).count(),
+        20,
+        "the master's own puts"
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["secure"], true);
+    tests::assert_run_matches_offline(&s);
+}

@@ -118,6 +118,15 @@ impl<'a> ArmNode<'a> {
             .zenoh
             .config(Identity::of_side(side), &[DEFAULT_ENDPOINT], &[])?;
         let session = session::open(zenoh_config.clone())?;
+        let mut zenoh_config = zenoh_config;
+        if let (Some(_), Some(c)) = (&args.zenoh.tls, &ros2) {
+            // The node's own session: the arm's certificate, its ROS 2 rules.
+            let scope = ros2::secure::Ros2Scope::of(sc, c);
+            let acl = ros2::secure::node_acl(side, &scope).to_string();
+            zenoh_config
+                .insert_json5("access_control", &acl)
+                .map_err(|e| anyhow::anyhow!("ROS 2 access control: {e}"))?;
+        }
         let (sender, mut telemetry) = sender::start(
             &session,
             &keys,

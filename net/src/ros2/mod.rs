@@ -30,6 +30,7 @@ pub mod link;
 pub mod messages;
 pub mod operator;
 pub mod plant;
+pub mod secure;
 
 use crate::arm_node::hand::HandInbox;
 use anyhow::{anyhow, Context, Result};

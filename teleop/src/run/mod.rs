@@ -258,7 +258,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         )
         .into());
     }
-    if net::node::ros2_settings(sc, args.ros2, args.tls.is_some())?.is_some()
+    if net::node::ros2_settings(sc, args.ros2)?.is_some()
         && args.port.is_none()
         && std::net::TcpListener::bind(("127.0.0.1", ROS2_ROUTER_PORT)).is_err()
     {
@@ -271,8 +271,12 @@ pub fn run(args: RunArgs) -> Result<()> {
     }
     if let Some(tls) = &args.tls {
         // Refuse a folder without every program's files before anything is written.
+        let outside = sc.master.plant.robot().is_some() || sc.slave.plant.robot().is_some();
         for who in net::secure::Identity::ALL {
-            who.files(tls).check()?;
+            // The robot's files are its driver's, and only an outside arm needs them to exist.
+            if who != net::secure::Identity::Robot || outside {
+                who.files(tls).check()?;
+            }
         }
     }
     if args.pairs > 1 {

@@ -336,9 +336,9 @@ fn spawn_program(
         // node sends its gossip only to routers, so through a peer it would never meet ours.
         if emulator {
             cmd.args(["--mode", "router"]);
-        } else {
-            cmd.arg("--ros2");
         }
+        // The emulator's rules in secure mode name the ROS 2 keys.
+        cmd.arg("--ros2");
     }
     // The emulator's own flags.
     if emulator {
