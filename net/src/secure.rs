@@ -157,7 +157,8 @@ pub fn zenoh_settings(who: Identity, dir: &Path) -> Result<Vec<(String, String)>
     Ok(out)
 }
 
-fn rule(id: &str, flow: &str, messages: &[&str], key_exprs: &[String]) -> Value {
+/// One `allow` rule of Zenoh's access control.
+pub(crate) fn rule(id: &str, flow: &str, messages: &[&str], key_exprs: &[String]) -> Value {
     json!({
         "id": id,
         "permission": "allow",

@@ -95,6 +95,45 @@ pub fn peer_config(port: u16) -> zenoh::Config {
     config
 }
 
+/// A Zenoh configuration in `mode` for `endpoint` with the given TLS files and nothing else
+/// (no access-control rules of its own, which would filter its own forged puts and prove
+/// nothing): the secure tests' intruders and outside nodes.
+pub fn tls_client(
+    mode: &str,
+    endpoint: &str,
+    ca: &Path,
+    identity: Option<(&Path, &Path)>,
+) -> zenoh::Config {
+    let mut c = zenoh::Config::default();
+    let q = |p: &Path| format!("{:?}", p.canonicalize().unwrap().to_string_lossy());
+    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
+    set("mode", format!("{mode:?}"));
+    set("scouting/multicast/enabled", "false".into());
+    set("listen/endpoints", "[]".into());
+    set("connect/endpoints", format!("[{endpoint:?}]"));
+    set("connect/timeout_ms", "3000".into());
+    set("connect/exit_on_failure", "true".into());
+    set("transport/link/tls/root_ca_certificate", q(ca));
+    if let Some((cert, key)) = identity {
+        set("transport/link/tls/enable_mtls", "true".into());
+        set("transport/link/tls/connect_certificate", q(cert));
+        set("transport/link/tls/connect_private_key", q(key));
+    }
+    c
+}
+
+/// Wait until something listens on loopback TCP `port` (10 s at most).
+pub fn wait_for_tcp(port: u16) {
+    let up = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            up.elapsed() < std::time::Duration::from_secs(10),
+            "nothing listened on port {port}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 /// A fresh, empty temporary folder under the target directory, unique per test.
 pub fn scratch(name: &str) -> PathBuf {
     let dir = workspace()

@@ -153,14 +153,7 @@ fn start_run(
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let up = Instant::now();
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(
-            up.elapsed() < Duration::from_secs(10),
-            "the run's endpoint never opened"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    tests::wait_for_tcp(port);
     let ctx = ZContextBuilder::default()
         .with_router_endpoint(format!("tcp/127.0.0.1:{port}"))
         .unwrap()

@@ -138,25 +138,21 @@ fn plant_node() {
 }
 
 /// A Zenoh client's configuration for a secure run on `port`, as `who` of the certificates
-/// in `dir` (TLS settings only).
+/// in `dir` (TLS settings only). A QUIC client retries until the run listens.
 fn tls_config(port: u16, dir: &Path, who: &str) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    let q = |p: PathBuf| format!("{:?}", p.canonicalize().unwrap().to_string_lossy());
-    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
-    set("mode", "\"client\"".into());
-    set("scouting/multicast/enabled", "false".into());
-    set("connect/endpoints", format!("[\"quic/127.0.0.1:{port}\"]"));
-    let tls = "transport/link/tls";
-    set(&format!("{tls}/root_ca_certificate"), q(dir.join("ca.pem")));
-    set(&format!("{tls}/enable_mtls"), "true".into());
-    set(
-        &format!("{tls}/connect_certificate"),
-        q(dir.join(format!("{who}.pem"))),
+    let (cert, key) = (
+        dir.join(format!("{who}.pem")),
+        dir.join(format!("{who}.key")),
     );
-    set(
-        &format!("{tls}/connect_private_key"),
-        q(dir.join(format!("{who}.key"))),
+    let endpoint = format!("quic/127.0.0.1:{port}");
+    let mut c = tests::tls_client(
+        "client",
+        &endpoint,
+        &dir.join("ca.pem"),
+        Some((&cert, &key)),
     );
+    c.insert_json5("connect/exit_on_failure", "false").unwrap();
+    c.insert_json5("connect/timeout_ms", "-1").unwrap();
     c
 }
 
@@ -265,14 +261,7 @@ fn start_run_as(dir: &Path, sets: &[&str], tls: Option<&Path>) -> (Child, u16) {
         // QUIC: nothing to connect to over TCP; the plant node's client retries.
         return (child, port);
     }
-    let up = Instant::now();
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(
-            up.elapsed() < Duration::from_secs(10),
-            "the run's endpoint never opened"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    tests::wait_for_tcp(port);
     (child, port)
 }
 

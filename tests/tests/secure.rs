@@ -14,29 +14,14 @@ use std::time::{Duration, Instant};
 use tests::{assert_success, json, num, realtime_guard, scratch, teleop, teleop_bin, workspace};
 use zenoh::Wait;
 
-/// A Zenoh configuration for `endpoint` with the given TLS files and nothing else.
+/// The intruders' configuration: TLS settings only ([`tests::tls_client`]).
 fn intruder_config(
     mode: &str,
     endpoint: &str,
     ca: &Path,
     identity: Option<(&Path, &Path)>,
 ) -> zenoh::Config {
-    let mut c = zenoh::Config::default();
-    let q = |p: &Path| format!("{:?}", p.canonicalize().unwrap().to_string_lossy());
-    let mut set = |k: &str, v: String| c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
-    set("mode", format!("{mode:?}"));
-    set("scouting/multicast/enabled", "false".into());
-    set("listen/endpoints", "[]".into());
-    set("connect/endpoints", format!("[{endpoint:?}]"));
-    set("connect/timeout_ms", "3000".into());
-    set("connect/exit_on_failure", "true".into());
-    set("transport/link/tls/root_ca_certificate", q(ca));
-    if let Some((cert, key)) = identity {
-        set("transport/link/tls/enable_mtls", "true".into());
-        set("transport/link/tls/connect_certificate", q(cert));
-        set("transport/link/tls/connect_private_key", q(key));
-    }
-    c
+    tests::tls_client(mode, endpoint, ca, identity)
 }
 
 fn certs(dir: &Path) {

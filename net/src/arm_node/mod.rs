@@ -118,15 +118,7 @@ impl<'a> ArmNode<'a> {
             .zenoh
             .config(Identity::of_side(side), &[DEFAULT_ENDPOINT], &[])?;
         let session = session::open(zenoh_config.clone())?;
-        let mut zenoh_config = zenoh_config;
-        if let (Some(_), Some(c)) = (&args.zenoh.tls, &ros2) {
-            // The node's own session: the arm's certificate, its ROS 2 rules.
-            let scope = ros2::secure::Ros2Scope::of(sc, c);
-            let acl = ros2::secure::node_acl(side, &scope).to_string();
-            zenoh_config
-                .insert_json5("access_control", &acl)
-                .map_err(|e| anyhow::anyhow!("ROS 2 access control: {e}"))?;
-        }
+        let zenoh_config = ros2_session_config(args, sc, side, ros2.as_ref(), zenoh_config)?;
         let (sender, mut telemetry) = sender::start(
             &session,
             &keys,
@@ -468,6 +460,25 @@ impl Ran {
             reason: Some(reason),
         }
     }
+}
+
+/// The configuration of the arm's ROS 2 node's own session: the arm's, and in secure mode its
+/// ROS 2 rules in place of the arm's.
+fn ros2_session_config(
+    args: &NodeArgs,
+    sc: &Scenario,
+    side: Side,
+    ros2: Option<&common::scenario::Ros2Config>,
+    mut config: zenoh::Config,
+) -> Result<zenoh::Config> {
+    if let (Some(_), Some(c)) = (&args.zenoh.tls, ros2) {
+        let scope = ros2::secure::Ros2Scope::of(sc, c);
+        let acl = ros2::secure::node_acl(side, &scope).to_string();
+        config
+            .insert_json5("access_control", &acl)
+            .map_err(|e| anyhow::anyhow!("ROS 2 access control: {e}"))?;
+    }
+    Ok(config)
 }
 
 /// Say when the outside arm's state is too old (`lost`) or fresh again.

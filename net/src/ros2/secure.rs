@@ -23,7 +23,7 @@
 //! topic, each arm's frames in it): an arm could write the other's frames there; the states
 //! and poses are each arm's alone.
 
-use crate::secure::Identity;
+use crate::secure::{rule, Identity};
 use serde_json::{json, Value};
 
 /// Where a run's ROS 2 traffic lives: its domain and its nodes' namespace.
@@ -105,16 +105,6 @@ impl Ros2Scope {
     }
 }
 
-fn rule(id: &str, flow: &str, messages: &[&str], key_exprs: &[String]) -> Value {
-    json!({
-        "id": id,
-        "permission": "allow",
-        "flows": [flow],
-        "messages": messages,
-        "key_exprs": key_exprs,
-    })
-}
-
 /// What a graph participant declares and asks (tokens, and who is alive).
 const GRAPH: [&str; 4] = [
     "liveliness_token",
@@ -122,6 +112,54 @@ const GRAPH: [&str; 4] = [
     "liveliness_query",
     "reply",
 ];
+
+/// The rules of `side`'s robot (outside the program), added to `rules`, their ids to
+/// `robot`: it puts its joint states (`states`) and receives the efforts (`commands`). Returns
+/// the id of the rule that sends the joint states on to `side`.
+fn robot_of(
+    side: common::Side,
+    states: &[String],
+    commands: &[String],
+    all: &[String],
+    rules: &mut Vec<Value>,
+    robot: &mut Vec<String>,
+) -> String {
+    let s = side.name();
+    let r = format!("ros2-robot-of-{s}");
+    let mut add = |id: String, flow: &str, messages: &[&str], keys: &[String]| {
+        rules.push(rule(&id, flow, messages, keys));
+        id
+    };
+    let ids = [
+        add(
+            format!("{r}-puts"),
+            "ingress",
+            &["put", "declare_queryable", "reply"],
+            states,
+        ),
+        add(
+            format!("{r}-subscribes"),
+            "ingress",
+            &["declare_subscriber", "query"],
+            all,
+        ),
+        // Who subscribes to anything (a publisher sends only where a subscriber is).
+        add(
+            format!("{r}-learns"),
+            "egress",
+            &["declare_subscriber", "declare_queryable", "query"],
+            all,
+        ),
+        add(format!("{r}-gets"), "egress", &["put", "reply"], commands),
+    ];
+    robot.extend(ids);
+    add(
+        format!("ros2-{s}-gets-states"),
+        "egress",
+        &["put", "reply"],
+        states,
+    )
+}
 
 /// Add the ROS 2 rules for `scope` to the emulator's access control `acl` (its rules,
 /// subjects and policies as [`crate::secure::acl`] made them).
@@ -146,46 +184,14 @@ pub fn add_to_emulator(acl: &mut Value, scope: &Ros2Scope) {
         let mut extra = Vec::new();
         if let Some((states, commands)) = scope.robot(side) {
             own_all.extend(commands.clone());
-            // Its robot: puts its joint states, receives the efforts.
-            let r = format!("ros2-robot-of-{s}");
-            rules.push(rule(
-                &format!("{r}-puts"),
-                "ingress",
-                &["put", "declare_queryable", "reply"],
+            extra.push(robot_of(
+                side,
                 &states,
-            ));
-            rules.push(rule(
-                &format!("{r}-subscribes"),
-                "ingress",
-                &["declare_subscriber", "query"],
-                &all,
-            ));
-            // Who subscribes to anything (a publisher sends only where a subscriber is).
-            rules.push(rule(
-                &format!("{r}-learns"),
-                "egress",
-                &["declare_subscriber", "declare_queryable", "query"],
-                &all,
-            ));
-            rules.push(rule(
-                &format!("{r}-gets"),
-                "egress",
-                &["put", "reply"],
                 &commands,
+                &all,
+                &mut rules,
+                &mut robot_rules,
             ));
-            robot_rules.extend([
-                format!("{r}-puts"),
-                format!("{r}-subscribes"),
-                format!("{r}-gets"),
-                format!("{r}-learns"),
-            ]);
-            rules.push(rule(
-                &format!("ros2-{s}-gets-states"),
-                "egress",
-                &["put", "reply"],
-                &states,
-            ));
-            extra.push(format!("ros2-{s}-gets-states"));
         }
         rules.push(rule(
             &format!("ros2-{s}-puts"),
