@@ -178,7 +178,7 @@ pub struct PlantReport {
     pub max_state_age_s: f64,
     /// Joint states that arrived.
     pub states_received: u64,
-    /// Refused, by reason (`cdr`, `names`, `lengths`, `value`): never applied.
+    /// Refused, by reason (`type`, `cdr`, `names`, `lengths`, `value`): never applied.
     pub states_refused: std::collections::BTreeMap<String, u64>,
     /// Ticks that ran on a measured state (fresh or held, within the bound).
     pub measured_ticks: u64,

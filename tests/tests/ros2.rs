@@ -470,10 +470,16 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
     // t = 0 comes about a second after the endpoint opens: the inputs fall inside the run.
     std::thread::sleep(Duration::from_millis(2000));
     target.publish(&pose("world", 0.65, 0.35)).unwrap();
-    // Refused at the edge, each counted: another frame, a NaN, bytes that are not CDR.
+    // Refused at the edge, each counted: another frame, a NaN, bytes that are not CDR, another
+    // type hash.
     target.publish(&pose("master/base", 0.1, 0.1)).unwrap();
     target.publish(&pose("world", f64::NAN, 0.3)).unwrap();
     z.put(&key, vec![0u8, 1, 0, 0, 7]).wait().unwrap();
+    // A pose of another type hash (a ROS 2 Humble's, which hashes no type): another key.
+    let (typed, _) = key.rsplit_once('/').unwrap();
+    z.put(format!("{typed}/TypeHashNotSupported"), vec![0u8, 1, 0, 0])
+        .wait()
+        .unwrap();
     std::thread::sleep(Duration::from_millis(1000));
     let v3 = |x: f64, y: f64| Vector3 { x, y, z: 0.0 };
     let twist = Twist {
@@ -506,7 +512,7 @@ fn a_device_on_ros2_topics_drives_the_master_and_the_session_replays_byte_for_by
     tests::assert_success(&child.wait_with_output().unwrap());
     let master = json(&dir.join("master.json"));
     let hand = &master["hand"];
-    for (why, n) in [("frame", 2.0), ("value", 1.0), ("cdr", 1.0)] {
+    for (why, n) in [("frame", 2.0), ("value", 1.0), ("cdr", 1.0), ("type", 1.0)] {
         assert_eq!(num(hand, &format!("refused.{why}")), n, "{why}: {hand}");
     }
     // While the push lasted (0.3 s of messages and hold_s = 0.3 s after the last), the hand

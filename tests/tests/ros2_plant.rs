@@ -21,6 +21,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tests::{json, num, realtime_guard, scratch, teleop_bin, workspace};
+use zenoh::Wait;
 
 /// The scenario both the run and the plant node take.
 const SETS: [&str; 2] = ["slave.plant=\"ros2\"", "run.duration_s=6.0"];
@@ -201,7 +202,8 @@ fn wait_line(rx: &std::sync::mpsc::Receiver<String>, want: &str, secs: u64) {
 }
 
 /// A rogue publisher on the robot's topic, from this test's process: five states with a NaN
-/// and five that do not name the arm's joints, 20 ms apart. Each must be refused and counted,
+/// and five that do not name the arm's joints, 20 ms apart (and, in a plain run, five of
+/// another type hash). Each must be refused and counted,
 /// and none applied (the run stays as close to the model as without them).
 fn publish_garbage(port: u16) {
     let ctx = ZContextBuilder::default()
@@ -210,6 +212,14 @@ fn publish_garbage(port: u16) {
         .build()
         .unwrap();
     publish_garbage_as(&ctx);
+    // And five of a ROS 2 Humble's rmw_zenoh, which hashes no type: another key, which the
+    // typed subscription never sees, refused as `type`.
+    let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    let humble = "0/joint_states/sensor_msgs::msg::dds_::JointState_/TypeHashNotSupported";
+    for _ in 0..5 {
+        z.put(humble, vec![0u8, 1, 0, 0]).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// [`publish_garbage`] from `ctx`.
@@ -316,7 +326,7 @@ fn an_outside_robot_closes_the_loop_as_the_built_in_plant_does() {
     let p = assert_the_loop_closed(&dir, 6000.0);
     assert_eq!(
         p["states_refused"],
-        serde_json::json!({"names": 5, "value": 5})
+        serde_json::json!({"names": 5, "type": 5, "value": 5})
     );
     // A state is at most a period old plus the way over loopback: measured p50 ~0.6 ms,
     // p99 ~1.5 ms; 5 ms for the VM.

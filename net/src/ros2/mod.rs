@@ -31,6 +31,7 @@ pub mod messages;
 pub mod operator;
 pub mod plant;
 pub mod secure;
+pub mod typed;
 
 use crate::arm_node::hand::HandInbox;
 use anyhow::{anyhow, Context, Result};
@@ -151,14 +152,16 @@ impl Ros2Node {
         description_pub
             .publish(&hiroz_msgs::std_msgs::String { data: urdf })
             .map_err(|e| err(&description, e))?;
-        let operator = hand.map(|h| operator::subscribe(&node, h)).transpose()?;
+        let operator = hand
+            .map(|h| operator::subscribe(&node, config, h))
+            .transpose()?;
         let robot = match &outside {
             Some(topics) => {
                 let joints = topics.joints.clone().unwrap_or_else(|| {
                     let name = |i: usize| chain.bodies[i].joint.clone();
                     [name(0), name(1)]
                 });
-                Some(plant::RobotPort::start(&node, topics, joints)?)
+                Some(plant::RobotPort::start(&node, config, topics, joints)?)
             }
             None => None,
         };

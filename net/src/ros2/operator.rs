@@ -6,7 +6,7 @@
 //! ([`HandInbox`]), where it is shaped, counted, recorded in `operator.csv` and replayed
 //! exactly as the Zenoh operator topic's inputs are.
 //!
-//! Checked here, at the edge: CDR that does not decode (`cdr`), a pose in another frame
+//! Checked here, at the edge: a message of another type or type hash (`type`, [`super::typed`]), CDR that does not decode (`cdr`), a pose in another frame
 //! or wrench in another frame (`frame`), a value that is not finite or out of the wire's range (`value`, the same bounds
 //! as [`OperatorMsg`]'s). Refused inputs are counted by reason in `master.json`'s `hand`.
 //! The planar arm moves in the plane `z = 0`: a target's `z` and its orientation, and a
@@ -111,24 +111,38 @@ where
 
 /// The subscriptions, held as long as the node lives.
 pub struct OperatorTopics {
-    _target: Box<dyn Send>,
-    _velocity: Box<dyn Send>,
-    _wrench: Box<dyn Send>,
+    _target: [Box<dyn Send>; 2],
+    _velocity: [Box<dyn Send>; 2],
+    _wrench: [Box<dyn Send>; 2],
 }
 
-/// Subscribe `node` to the operator topics, each input offered to `inbox`.
-pub fn subscribe(node: &hiroz::node::ZNode, inbox: HandInbox) -> anyhow::Result<OperatorTopics> {
+/// Subscribe `node` (of `config`'s domain and namespace) to the operator topics, each input
+/// offered to `inbox`; a message of another type or type hash is refused as `type`
+/// ([`super::typed`]).
+pub fn subscribe(
+    node: &hiroz::node::ZNode,
+    config: &common::scenario::Ros2Config,
+    inbox: HandInbox,
+) -> anyhow::Result<OperatorTopics> {
     fn one<T, F>(
         node: &hiroz::node::ZNode,
+        config: &common::scenario::Ros2Config,
         topic: &str,
         inbox: HandInbox,
         convert: F,
-    ) -> anyhow::Result<Box<dyn Send>>
+    ) -> anyhow::Result<[Box<dyn Send>; 2]>
     where
         T: ZMessage + hiroz::ros_msg::WithTypeInfo + 'static,
         <T as ZMessage>::Serdes: for<'a> ZDeserializer<Input<'a> = &'a [u8], Output = T> + 'static,
         F: Fn(&T) -> Offered + Send + Sync + 'static,
     {
+        let other = inbox.clone();
+        let types = super::typed::watch_other_types::<T>(
+            node.session(),
+            config.domain_id,
+            &super::typed::resolve(&config.namespace, topic),
+            move || other.offer(Err("type")),
+        )?;
         let sub = node
             .create_sub::<T>(topic)
             .with_serdes::<Checked<T::Serdes>>()
@@ -136,12 +150,12 @@ pub fn subscribe(node: &hiroz::node::ZNode, inbox: HandInbox) -> anyhow::Result<
                 inbox.offer(m.as_ref().map_or(Err("cdr"), &convert))
             })
             .map_err(|e| anyhow::anyhow!("ROS 2: subscribing to {topic}: {e}"))?;
-        Ok(Box::new(sub))
+        Ok([Box::new(sub), Box::new(types)])
     }
     Ok(OperatorTopics {
-        _target: one(node, TARGET_TOPIC, inbox.clone(), target_input)?,
-        _velocity: one(node, VELOCITY_TOPIC, inbox.clone(), velocity_input)?,
-        _wrench: one(node, WRENCH_TOPIC, inbox, wrench_input)?,
+        _target: one(node, config, TARGET_TOPIC, inbox.clone(), target_input)?,
+        _velocity: one(node, config, VELOCITY_TOPIC, inbox.clone(), velocity_input)?,
+        _wrench: one(node, config, WRENCH_TOPIC, inbox, wrench_input)?,
     })
 }
 

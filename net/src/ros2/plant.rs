@@ -12,8 +12,8 @@
 //! `std_msgs/Float64MultiArray` ([`RobotPort::command`]) through the node's own publishing
 //! thread: the loop never waits on the network.
 //!
-//! Checked at the edge, refused and counted by reason, never applied: CDR that does not decode
-//! (`cdr`), a message without both of the arm's joints (`names`), positions or velocities
+//! Checked at the edge, refused and counted by reason, never applied: a message of another
+//! type or type hash (`type`, [`super::typed`]), CDR that does not decode (`cdr`), a message without both of the arm's joints (`names`), positions or velocities
 //! whose lengths are not the names' (`lengths`), a value that is not finite (`value`).
 
 use crate::stats::TimingSeries;
@@ -125,10 +125,25 @@ impl RobotPort {
     /// thread that publishes its efforts.
     pub fn start(
         node: &hiroz::node::ZNode,
+        config: &common::scenario::Ros2Config,
         topics: &RobotTopics,
         joints: [String; 2],
     ) -> anyhow::Result<RobotPort> {
         let intake = Arc::new(Mutex::new(Intake::default()));
+        let types = {
+            let intake = intake.clone();
+            super::typed::watch_other_types::<JointState>(
+                node.session(),
+                config.domain_id,
+                &super::typed::resolve(&config.namespace, &topics.joint_states),
+                move || {
+                    if let Ok(mut i) = intake.lock() {
+                        i.received += 1;
+                        *i.refused.entry("type".into()).or_default() += 1;
+                    }
+                },
+            )?
+        };
         let subscription = {
             let intake = intake.clone();
             let joints = joints.clone();
@@ -188,7 +203,7 @@ impl RobotPort {
             outage_ticks: 0,
             outages: 0,
             lost: false,
-            _subscription: Box::new(subscription),
+            _subscription: Box::new((subscription, types)),
         })
     }
 
