@@ -215,6 +215,10 @@ fn publish_garbage(port: u16) {
     // And five of a ROS 2 Humble's rmw_zenoh, which hashes no type: another key, which the
     // typed subscription never sees, refused as `type`.
     let z = zenoh::open(tests::peer_config(port)).wait().unwrap();
+    // A new session learns where the subscribers are from the router's declarations, which
+    // take up to ~0.5 s to reach it: a put before that goes nowhere (one of five was lost in a
+    // CI run without this wait).
+    std::thread::sleep(Duration::from_millis(500));
     let humble = "0/joint_states/sensor_msgs::msg::dds_::JointState_/TypeHashNotSupported";
     for _ in 0..5 {
         z.put(humble, vec![0u8, 1, 0, 0]).wait().unwrap();
@@ -340,10 +344,12 @@ fn an_outside_robot_closes_the_loop_as_the_built_in_plant_does() {
     assert_eq!(cmp["external_plant"], true);
     assert_eq!(cmp["channel_identical"], true);
     // The outside arm against the built-in model of it over the same channel: the torque held
-    // over each 1 ms step and a state up to a period old move the paper run by 0.24 mm in one
-    // run, 0.23 mm in another; held to 1 mm.
+    // over each 1 ms step and a state up to a period old move the paper run by 0.23-1.24 mm
+    // over eight runs, more the older the state (the phase between the robot's clock and the
+    // arm's is chance: state age p50 0.13 ms gave 0.23 mm, 1.05 ms gave 1.24 mm); held to
+    // 2.5 mm. A wrong sign, joint order or unit would be metres.
     let dev_m = num(cmp, "max_deviation_m");
-    assert!(dev_m < 1e-3, "{dev_m} m");
+    assert!(dev_m < 2.5e-3, "{dev_m} m");
     assert!(
         dev_m > 0.0,
         "an outside plant cannot be bit for bit the model"
