@@ -63,15 +63,36 @@ pub fn monotonic_ns() -> u64 {
         .as_nanos() as u64
 }
 
-/// Lockstep: no grant came for a tick within the stall timeout.
-#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[error("lockstep: no grant for tick {tick} within {timeout_s} s (is the channel emulator or the other arm stopped?)")]
+/// Lockstep: no grant came for a tick within the stall timeout, or a signal stopped the wait.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stalled {
     /// The tick waited for.
     pub tick: u64,
     /// How long it waited, s.
     pub timeout_s: f64,
+    /// A signal (SIGTERM, SIGINT) ended the wait, not the timeout.
+    pub stopped: bool,
 }
+
+impl std::fmt::Display for Stalled {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.stopped {
+            write!(
+                f,
+                "stopped by a signal while waiting for the grant of tick {}",
+                self.tick
+            )
+        } else {
+            write!(
+                f,
+                "lockstep: no grant for tick {} within {} s (is the channel emulator or the other arm stopped?)",
+                self.tick, self.timeout_s
+            )
+        }
+    }
+}
+
+impl std::error::Error for Stalled {}
 
 /// Virtual time for the lockstep mode. The arm's inbox hands it the emulator's grants
 /// ([`Lockstep::grant`]); the loop's [`Clock::await_inputs`] waits for them. `now` is the
@@ -82,6 +103,9 @@ pub struct Lockstep {
     granted: std::sync::Mutex<u64>,
     wake: std::sync::Condvar,
     stall_timeout: Duration,
+    /// A signal ends the wait for a grant (`teleop run` stopping its programs must not find
+    /// one stuck until the stall timeout, then kill it mid-row).
+    stop: std::sync::OnceLock<crate::node::StopFlag>,
 }
 
 impl Lockstep {
@@ -93,7 +117,14 @@ impl Lockstep {
             granted: std::sync::Mutex::new(0),
             wake: std::sync::Condvar::new(),
             stall_timeout,
+            stop: std::sync::OnceLock::new(),
         }
+    }
+
+    /// This clock, giving up waiting for a grant as soon as `stop` is raised.
+    pub fn stopping_on(self, stop: crate::node::StopFlag) -> Lockstep {
+        let _ = self.stop.set(stop);
+        self
     }
 
     /// Set virtual now.
@@ -132,15 +163,18 @@ impl Clock for Lockstep {
         let deadline = std::time::Instant::now() + self.stall_timeout;
         while *g <= tick {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
-            if left.is_zero() {
+            let stopped = self.stop.get().is_some_and(|s| s.raised());
+            if left.is_zero() || stopped {
                 return Err(Stalled {
                     tick,
                     timeout_s: self.stall_timeout.as_secs_f64(),
+                    stopped,
                 });
             }
+            // In slices, to see a signal.
             g = self
                 .wake
-                .wait_timeout(g, left)
+                .wait_timeout(g, left.min(Duration::from_millis(50)))
                 .unwrap_or_else(|p| p.into_inner())
                 .0;
         }

@@ -9,6 +9,7 @@
 //! - [`clock`]: the seam through which every clock reading and every sleep goes.
 //! - [`inbox`]: validation and hold of an arm's delayed input.
 //! - [`arm_node`]: the real-time loop the master and slave programs run.
+//! - [`chaos`]: the fault campaign's seam, a pause at a tick.
 //! - [`files`]: the run folder's files (atomic writes, the CSV codec of every row type).
 //! - [`node`], [`scenario_args`], [`exit`]: flags, logging, signals, exit codes.
 //!
@@ -16,6 +17,7 @@
 //! `common`'s); payloads from the network are validated before anything uses them.
 
 pub mod arm_node;
+pub mod chaos;
 pub mod clock;
 pub mod inbox;
 pub mod node;

@@ -146,8 +146,8 @@ corrupted,due_unix_ns,published_unix_ns,error_us\n";
 /// sample on its scheduler's thread, and through `csv`'s serializer that was four fifths of
 /// the row's cost (about 3 900 instructions a row under callgrind, against about 700 here).
 pub struct Writer {
-    out: std::io::BufWriter<std::fs::File>,
-    path: std::path::PathBuf,
+    /// Whole rows only reach the file (a killed emulator leaves no half row).
+    out: crate::files::RowFile,
     line: String,
     header: bool,
 }
@@ -155,12 +155,8 @@ pub struct Writer {
 impl Writer {
     /// Create `path` (empty until the first row).
     pub fn create(path: &std::path::Path) -> anyhow::Result<Writer> {
-        use anyhow::Context as _;
-        let file =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         Ok(Writer {
-            out: std::io::BufWriter::new(file),
-            path: path.to_path_buf(),
+            out: crate::files::RowFile::create(path)?,
             line: String::with_capacity(256),
             header: false,
         })
@@ -168,26 +164,18 @@ impl Writer {
 
     /// Append a row.
     pub fn write(&mut self, r: &ChannelRecord) -> anyhow::Result<()> {
-        use anyhow::Context as _;
-        use std::io::Write as _;
         self.line.clear();
         if !self.header {
             self.line.push_str(HEADER);
             self.header = true;
         }
         r.push_row(&mut self.line);
-        self.out
-            .write_all(self.line.as_bytes())
-            .with_context(|| format!("writing {}", self.path.display()))
+        self.out.push(self.line.as_bytes())
     }
 
     /// Flush what is buffered.
     pub fn flush(&mut self) -> anyhow::Result<()> {
-        use anyhow::Context as _;
-        use std::io::Write as _;
-        self.out
-            .flush()
-            .with_context(|| format!("writing {}", self.path.display()))
+        self.out.flush()
     }
 }
 

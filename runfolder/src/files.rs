@@ -6,7 +6,6 @@
 use anyhow::{Context, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use std::io::BufWriter;
 use std::path::Path;
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, then a rename, so a reader
@@ -44,37 +43,131 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// A CSV file written row by row (the header comes from the row type, with the first row).
-pub struct CsvWriter<T> {
-    csv: csv::Writer<BufWriter<std::fs::File>>,
+/// A file written a whole row at a time: rows gather in memory and reach the file only in
+/// whole rows, 64 KiB or so at a time, so a program killed between two writes leaves a file
+/// that ends on a complete row (a `BufWriter` flushing at its capacity would cut one in two).
+/// A kill during a write can still cut it short; `teleop run` then cuts the file back to its
+/// last row ([`cut_to_last_row`]). The fault campaign (`teleop chaos`) checks both.
+pub struct RowFile {
+    file: std::fs::File,
     path: std::path::PathBuf,
+    buf: Vec<u8>,
+}
+
+/// How much a [`RowFile`] gathers before it writes.
+const ROW_FILE_CHUNK: usize = 64 * 1024;
+
+impl RowFile {
+    /// Create `path`.
+    pub fn create(path: &Path) -> Result<RowFile> {
+        let file =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        Ok(RowFile {
+            file,
+            path: path.to_path_buf(),
+            buf: Vec::with_capacity(ROW_FILE_CHUNK + 4096),
+        })
+    }
+
+    /// Append `bytes`, one or more whole rows with their newlines.
+    pub fn push(&mut self, bytes: &[u8]) -> Result<()> {
+        self.buf.extend_from_slice(bytes);
+        if self.buf.len() >= ROW_FILE_CHUNK {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Write what is gathered.
+    pub fn flush(&mut self) -> Result<()> {
+        use std::io::Write as _;
+        if !self.buf.is_empty() {
+            self.file
+                .write_all(&self.buf)
+                .with_context(|| format!("writing {}", self.path.display()))?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Cut `path` back to just after its last newline: a program killed while the kernel copied
+/// one of its writes may leave part of it (a fatal signal can cut a `write(2)` short). Returns
+/// the bytes cut; a missing file is left alone.
+pub fn cut_to_last_row(path: &Path) -> Result<u64> {
+    use std::io::{Read as _, Seek as _, SeekFrom};
+    let Ok(mut f) = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+    else {
+        return Ok(0);
+    };
+    let len = f.metadata()?.len();
+    // Rows are far shorter than this: the last newline is in the tail.
+    let tail = len.min(1 << 20);
+    f.seek(SeekFrom::Start(len - tail))?;
+    let mut buf = Vec::with_capacity(tail as usize);
+    f.read_to_end(&mut buf)?;
+    let keep = match buf.iter().rposition(|b| *b == b'\n') {
+        Some(i) => len - tail + i as u64 + 1,
+        None if tail == len => 0,
+        None => return Ok(0),
+    };
+    if keep < len {
+        f.set_len(keep)
+            .with_context(|| format!("cutting {} to its last row", path.display()))?;
+    }
+    Ok(len - keep)
+}
+
+/// A CSV file written row by row (the header comes from the row type, with the first row),
+/// a whole row at a time ([`RowFile`]).
+pub struct CsvWriter<T> {
+    out: RowFile,
+    /// One row's bytes.
+    row: Vec<u8>,
+    header_written: bool,
     _rows: std::marker::PhantomData<T>,
 }
 
 impl<T: Serialize> CsvWriter<T> {
     /// Create `path`.
     pub fn create(path: &Path) -> Result<CsvWriter<T>> {
-        let file =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         Ok(CsvWriter {
-            csv: csv::Writer::from_writer(BufWriter::new(file)),
-            path: path.to_path_buf(),
+            out: RowFile::create(path)?,
+            row: Vec::with_capacity(1024),
+            header_written: false,
             _rows: std::marker::PhantomData,
         })
     }
 
     /// Append a row.
     pub fn write(&mut self, row: &T) -> Result<()> {
-        self.csv
-            .serialize(row)
-            .with_context(|| format!("writing {}", self.path.display()))
+        self.row.clear();
+        {
+            // A writer per row over the row's bytes (the `csv` crate's bytes exactly; its
+            // header with the first row), so that only whole rows reach the file.
+            let mut w = csv::WriterBuilder::new()
+                .has_headers(!self.header_written)
+                .buffer_capacity(1024)
+                .from_writer(&mut self.row);
+            w.serialize(row)
+                .and_then(|()| Ok(w.flush()?))
+                .with_context(|| format!("writing {}", self.out.path().display()))?;
+        }
+        self.header_written = true;
+        self.out.push(&self.row)
     }
 
     /// Flush what is buffered.
     pub fn flush(&mut self) -> Result<()> {
-        self.csv
-            .flush()
-            .with_context(|| format!("writing {}", self.path.display()))
+        self.out.flush()
     }
 }
 
@@ -137,6 +230,35 @@ mod tests {
         });
         assert_eq!(torn, 0, "{torn} reads saw a file that was neither version");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_file_cut_inside_a_row_is_cut_back_to_its_last_whole_row() {
+        let dir = std::env::temp_dir().join(format!("rf-cut-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.csv");
+        for (text, kept, cut) in [
+            ("x,y\n1,2\n3,", "x,y\n1,2\n", 2),
+            ("x,y\n1,2\n", "x,y\n1,2\n", 0),
+            ("x,y", "", 3),
+            ("", "", 0),
+        ] {
+            std::fs::write(&p, text).unwrap();
+            assert_eq!(super::cut_to_last_row(&p).unwrap(), cut, "{text:?}");
+            assert_eq!(std::fs::read_to_string(&p).unwrap(), kept, "{text:?}");
+        }
+        assert_eq!(super::cut_to_last_row(&dir.join("none.csv")).unwrap(), 0);
+        // Rows go to the file whole: a writer's bytes there always end on a newline.
+        let mut w = super::RowFile::create(&p).unwrap();
+        for _ in 0..5000 {
+            w.push(b"0123456789,0123456789,0123456789\n").unwrap();
+            assert!(std::fs::read(&p)
+                .unwrap()
+                .last()
+                .is_none_or(|b| *b == b'\n'));
+        }
+        w.flush().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap().len(), 5000 * 33);
     }
 
     #[test]

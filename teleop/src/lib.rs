@@ -10,6 +10,7 @@ mod arm_cmd;
 mod bench;
 mod certs;
 mod channel_cmd;
+mod chaos;
 mod compare;
 mod contact;
 mod link_cmd;
@@ -41,6 +42,7 @@ A short tour (from the repository's root; `cargo run --release -p teleop -- ARGS
   teleop run --ros2            each arm a ROS 2 node: ros2 topic echo /teleop/slave/joint_states
   teleop link --from-domain 0 --to-domain 1 --topic /cmd_vel --preset iss-tdrss   any ROS 2 topics through the link
   teleop paper                             the paper's Section 4 reproduced: runs/paper-report/
+  teleop chaos --runs 20                   a seeded fault campaign: kills, stops, garbage; runs/chaos/
   docker/build.sh && docker-compose run --rm report      the three programs in containers
   teleop certs certs && teleop run --tls certs           mutual TLS and access rules
   channel-emulator --listen tcp/0.0.0.0:7447 --session m1     three hosts: docs/guide/by-hand.md
@@ -132,6 +134,16 @@ Guide: docs/guide/arms.md")]
 
 Guide: docs/guide/ros2.md")]
     Link(link_cmd::LinkArgs),
+    /// A seeded fault campaign: runs of the three programs with kills, stops, a SIGTERM and
+    /// garbage drawn from the seed at ticks, every run's invariants checked, campaign.csv
+    /// and REPORT.md; a failed run is one command to replay.
+    #[command(after_help = "Examples:
+  teleop chaos --runs 20 --seed 1              lockstep: the same seed, the same table byte for byte
+  teleop chaos --runs 10 --clock real --faults stop,kill-relay
+  teleop chaos --replay 1:7                    run 7 of seed 1 alone
+
+Guide: docs/guide/chaos.md")]
+    Chaos(chaos::ChaosArgs),
     /// Make a CA and one certificate per program for the secure mode (`--tls DIR`).
     #[command(after_help = "Example:
   teleop certs certs && teleop run --tls certs
@@ -191,6 +203,7 @@ pub fn main() -> ExitCode {
         Command::Contact(args) => contact::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Compare(args) => compare::run(args),
+        Command::Chaos(args) => chaos::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Arm(args) => arm_cmd::run(args),
         Command::Link(args) => {

@@ -105,8 +105,7 @@ impl<'a> ArmNode<'a> {
         args.check()?;
         crate::node::check_plants(sc, args.clock)?;
         let stop = StopFlag::install()?;
-        let lockstep = (args.clock == ClockMode::Lockstep)
-            .then(|| Arc::new(Lockstep::new(Duration::from_secs_f64(args.stall_timeout_s))));
+        let lockstep = lockstep_clock(args, &stop);
         let clock: Arc<dyn Clock> = match &lockstep {
             Some(l) => l.clone(),
             None => Arc::new(SystemClock::new(args.sleep)),
@@ -243,6 +242,7 @@ impl<'a> ArmNode<'a> {
         let dt_ns = (sc.dt_s * 1e9).round() as u64;
         clock.prepare_thread();
         let mut loop_started_ns: Option<u64> = None;
+        let pauses = crate::chaos::pause_ticks(side.name());
         for i in 0..=sc.steps {
             if self.stop.raised() {
                 ran.reason = Some(format!("stopped by a signal at step {i}"));
@@ -250,6 +250,9 @@ impl<'a> ArmNode<'a> {
             }
             let deadline = self.epoch + i * dt_ns;
             clock.sleep_until(deadline);
+            if pauses.contains(&i) {
+                self.pause(i);
+            }
             let lateness_ns = clock.now_unix_ns().saturating_sub(deadline);
             loop_started_ns.get_or_insert_with(|| clock.elapsed_ns());
             let end = self.end.load(std::sync::atomic::Ordering::Acquire);
@@ -272,6 +275,18 @@ impl<'a> ArmNode<'a> {
             clock.elapsed_ns().saturating_sub(t0) as f64 * 1e-9
         });
         ran
+    }
+
+    /// The fault campaign's pause at tick `i` (`crate::chaos`). In lockstep the other arm may
+    /// have to reach its own fault's tick while this one is held here, on this arm's samples
+    /// of the ticks before: they leave the process first (the sender's queue drained, then
+    /// 50 ms for Zenoh's batches, which are flushed within a millisecond).
+    fn pause(&self, i: u64) {
+        if !self.clock.is_real() {
+            self.sender.sync(Duration::from_secs(2));
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        crate::chaos::pause_here(self.side.name(), i);
     }
 
     /// Tick `i`, `lateness_ns` after its deadline: publish, await the inputs, release,
@@ -464,6 +479,13 @@ impl Ran {
 
 /// The configuration of the arm's ROS 2 node's own session: the arm's, and in secure mode its
 /// ROS 2 rules in place of the arm's.
+/// The virtual clock of a lockstep run (`None` in real time); a signal ends its waits.
+fn lockstep_clock(args: &NodeArgs, stop: &StopFlag) -> Option<Arc<Lockstep>> {
+    let stall = Duration::from_secs_f64(args.stall_timeout_s);
+    (args.clock == ClockMode::Lockstep)
+        .then(|| Arc::new(Lockstep::new(stall).stopping_on(stop.clone())))
+}
+
 fn ros2_session_config(
     args: &NodeArgs,
     sc: &Scenario,

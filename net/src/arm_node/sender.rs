@@ -32,6 +32,8 @@ enum Outgoing {
     State(Vec<u8>),
     /// A telemetry item is waiting in the telemetry queue.
     Telemetry,
+    /// Say when everything before has been put (the fault campaign's pause).
+    Sync(std::sync::mpsc::Sender<()>),
 }
 
 /// What became of a state handed to the sender.
@@ -92,6 +94,10 @@ pub(super) fn start(
                         Ok(p) => (&telemetry_publisher, &telemetry_key, p),
                         Err(_) => continue,
                     },
+                    Outgoing::Sync(done) => {
+                        let _ = done.send(());
+                        continue;
+                    }
                 };
                 if let Err(e) = publisher.put(payload).wait() {
                     tracing::warn!("publishing on {key}: {e}");
@@ -145,6 +151,12 @@ impl Sender {
             Err(TrySendError::Full(_)) => Ok(Handed::Overflow),
             Err(TrySendError::Disconnected(_)) => anyhow::bail!("the sender thread ended"),
         }
+    }
+
+    /// Wait up to `within` for every state handed so far to be put; whether they were.
+    pub(super) fn sync(&self, within: Duration) -> bool {
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.outbox.send(Outgoing::Sync(tx)).is_ok() && rx.recv_timeout(within).is_ok()
     }
 
     /// Close the queue and wait up to `within` for the thread to hand everything over;

@@ -7,7 +7,7 @@
 
 mod cells;
 mod landscape;
-mod pool;
+pub(crate) mod pool;
 mod report;
 mod shard;
 mod tune;

@@ -26,7 +26,7 @@ pub fn run(cells: &[Cell], jobs: usize, csv: &Path) -> Result<Outcome> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         hooks.push(signal_hook::flag::register(sig, stop.clone())?);
     }
-    let bar = progress(cells.len());
+    let bar = progress_bar(cells.len(), "cells");
     let mut writer = runfolder::files::CsvWriter::<Row>::create(csv)?;
     let next = AtomicUsize::new(0);
     let (tx, rx) = mpsc::channel::<(usize, Row)>();
@@ -113,14 +113,18 @@ fn write_timing(csv: &Path, rows: &[Row]) -> Result<()> {
     runfolder::files::write_atomic(&csv.with_file_name("timing.csv"), &bytes)
 }
 
-fn progress(len: usize) -> ProgressBar {
+/// A bar of `len` items named `what` on a terminal's stderr, hidden elsewhere (the
+/// comparison's cells, the fault campaign's runs).
+pub(crate) fn progress_bar(len: usize, what: &str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::hidden());
     }
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} cells, {elapsed} {msg}")
-            .expect("a valid template"),
+        ProgressStyle::with_template(&format!(
+            "{{bar:40}} {{pos}}/{{len}} {what}, {{elapsed}} {{msg}}"
+        ))
+        .expect("a valid template"),
     );
     bar
 }

@@ -23,7 +23,7 @@ pub use healthcheck::{healthcheck, HealthcheckArgs};
 pub use pairs::run_pairs;
 use runfolder::summary::{IncompleteSummary, RunSummary};
 pub use summary::summarize;
-pub use supervise::{run_children, run_pairs_children, Launch};
+pub use supervise::{run_children, run_pairs_children, Launch, MAX_RELAY_RESTARTS};
 
 use crate::output;
 use anyhow::Result;

@@ -14,12 +14,47 @@ struct Running {
     role: &'static str,
     child: Child,
     log: PathBuf,
+    /// How to start it again (the relay, restarted in real time).
+    command: Vec<std::ffi::OsString>,
+    /// Its run folder.
+    out: PathBuf,
 }
+
+/// How many times `teleop run` restarts a relay that dies in real time.
+pub const MAX_RELAY_RESTARTS: usize = 3;
+
+/// The files a relay writes, moved aside to `<stem>.<n>.<ext>` before it is restarted
+/// (the restarted one starts them anew; what the dead one wrote is kept, cut at a whole row).
+const RELAY_FILES: [&str; 3] = ["channel.csv", "channel-emulator.log", "run.mcap"];
 
 fn tail(path: &Path, lines: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let v: Vec<&str> = text.lines().collect();
     v[v.len().saturating_sub(lines)..].join("\n")
+}
+
+/// The CSVs a program streams as it runs, which a kill may leave cut inside a row.
+fn streamed_files(role: &str) -> &'static [&'static str] {
+    match role {
+        "master" => &["master.csv", "operator.csv"],
+        "slave" => &["slave.csv"],
+        _ => &["channel.csv"],
+    }
+}
+
+/// After `r` died of a signal: cut each file it streamed back to its last whole row, saying
+/// so, so that the run folder never holds half a row.
+fn cut_killed_files(r: &Running) {
+    for name in streamed_files(r.role) {
+        match runfolder::files::cut_to_last_row(&r.out.join(name)) {
+            Ok(0) => {}
+            Ok(n) => eprintln!(
+                "teleop: the {} process was killed inside a write: cut {name} back to its last whole row ({n} bytes)",
+                r.role
+            ),
+            Err(e) => eprintln!("teleop: {name}: {e:#}"),
+        }
+    }
 }
 
 fn terminate(children: &mut [Running]) {
@@ -42,6 +77,7 @@ fn terminate(children: &mut [Running]) {
         if let Ok(None) = r.child.try_wait() {
             let _ = r.child.kill();
             let _ = r.child.wait();
+            cut_killed_files(r);
         }
     }
 }
@@ -233,6 +269,7 @@ fn supervise(
     // margin (a stopped process would otherwise hold the run forever).
     let mut first_done: Option<Instant> = None;
     let linger = Duration::from_secs_f64(launch.grace_s + 5.0);
+    let mut restarts = 0;
     loop {
         if let Some(p) = progress {
             p.tick(duration_s);
@@ -250,6 +287,15 @@ fn supervise(
             }
             if let Some(status) = r.child.try_wait()? {
                 done[i] = true;
+                if std::os::unix::process::ExitStatusExt::signal(&status).is_some() {
+                    cut_killed_files(r);
+                }
+                if pairs == 1 && restartable(r, &status, launch) && restarts < MAX_RELAY_RESTARTS {
+                    restarts += 1;
+                    restart_relay(r, &status, restarts)?;
+                    done[i] = false;
+                    continue;
+                }
                 if !status.success() {
                     let role = r.role;
                     let log = r.log.clone();
@@ -285,6 +331,39 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// A relay killed by a signal in real time is started again: the arms hold through the
+/// outage and it rejoins their session, as one restarted by hand does (in lockstep the arms
+/// wait for grants, publish nothing and cannot be rejoined, so the run ends naming it).
+fn restartable(r: &Running, status: &std::process::ExitStatus, launch: &Launch) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    r.role == "channel-emulator" && launch.clock == ClockMode::Real && status.signal().is_some()
+}
+
+/// Move the dead relay's files aside as `<stem>.<n>.<ext>` and start it again.
+fn restart_relay(r: &mut Running, status: &std::process::ExitStatus, n: usize) -> Result<()> {
+    for name in RELAY_FILES {
+        let from = r.out.join(name);
+        let (stem, ext) = name.rsplit_once('.').expect("named with an extension");
+        if from.exists() {
+            std::fs::rename(&from, r.out.join(format!("{stem}.{n}.{ext}")))
+                .with_context(|| format!("moving {} aside", from.display()))?;
+        }
+    }
+    eprintln!(
+        "teleop: the channel-emulator process died ({status}); restarting it ({n} of {MAX_RELAY_RESTARTS}); what it wrote is in channel.{n}.csv, channel-emulator.{n}.log, run.{n}.mcap"
+    );
+    let file =
+        std::fs::File::create(&r.log).with_context(|| format!("creating {}", r.log.display()))?;
+    r.child = Command::new(&r.command[0])
+        .args(&r.command[1..])
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .spawn()
+        .context("restarting the channel-emulator process")?;
+    Ok(())
 }
 
 /// Start one program (`role`, this executable's hidden subcommand) of a launch, its output
@@ -350,5 +429,14 @@ fn spawn_program(
     let child = cmd
         .spawn()
         .with_context(|| format!("starting the {role} process"))?;
-    Ok(Running { role, child, log })
+    let command = std::iter::once(cmd.get_program().to_os_string())
+        .chain(cmd.get_args().map(|a| a.to_os_string()))
+        .collect();
+    Ok(Running {
+        role,
+        child,
+        log,
+        command,
+        out: out.to_path_buf(),
+    })
 }

@@ -1,0 +1,198 @@
+//! `teleop chaos`: a seeded fault campaign of the real programs. In lockstep the same seed
+//! gives the same table byte for byte, and the same trajectories; in real time a stop, a
+//! relay killed and a flood of garbage each keep every invariant. Real processes, real
+//! signals, real Zenoh sessions.
+
+use std::path::Path;
+use tests::{assert_success, realtime_guard, scratch, teleop};
+
+fn campaign(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["chaos", "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    teleop(&args)
+}
+
+fn rows(out: &Path) -> Vec<csv::StringRecord> {
+    csv::Reader::from_path(out.join("campaign.csv"))
+        .unwrap()
+        .records()
+        .map(Result::unwrap)
+        .collect()
+}
+
+/// Twenty lockstep runs of 6 s, twice, with two jobs and one: every invariant held, the two
+/// `campaign.csv` equal byte for byte, every completed run's CSVs too, and a run replayed
+/// alone gives its row again.
+#[test]
+fn a_lockstep_campaign_is_the_same_twice_and_keeps_every_invariant() {
+    let _rt = realtime_guard();
+    let (a, b) = (scratch("chaos-a"), scratch("chaos-b"));
+    let flags = ["--runs", "20", "--seed", "11", "--duration-s", "6"];
+    let out_a = campaign(&a, &[&flags[..], &["--jobs", "2"]].concat());
+    assert_success(&out_a);
+    let out_b = campaign(&b, &flags);
+    assert_success(&out_b);
+    let bytes = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(
+        bytes(&a, "campaign.csv"),
+        bytes(&b, "campaign.csv"),
+        "two lockstep campaigns of one seed differ"
+    );
+    let rows = rows(&a);
+    assert_eq!(rows.len(), 20);
+    let text = String::from_utf8(bytes(&a, "campaign.csv")).unwrap();
+    // The seed's draws reach every kind, and the runs end every way the kinds end them.
+    for kind in ["kill-arm:", "kill-relay:", "stop:", "term:", "garbage:"] {
+        assert!(text.contains(kind), "seed 11 drew no {kind}\n{text}");
+    }
+    let header = csv::Reader::from_path(a.join("campaign.csv"))
+        .unwrap()
+        .headers()
+        .unwrap()
+        .clone();
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let completed: Vec<&csv::StringRecord> = rows
+        .iter()
+        .filter(|r| &r[col("completed")] == "true")
+        .collect();
+    assert!(completed.len() >= 3, "{text}");
+    for r in &completed {
+        assert_eq!(&r[col("verdict")], "identical", "{r:?}");
+        for f in ["trajectory.csv", "master.csv", "slave.csv"] {
+            let run = Path::new("runs").join(&r[col("run")]).join(f);
+            assert_eq!(
+                bytes(&a, run.to_str().unwrap()),
+                bytes(&b, run.to_str().unwrap()),
+                "run {}: {f}",
+                &r[col("run")]
+            );
+        }
+    }
+    // A run with faults, replayed alone: its row again.
+    let k = rows
+        .iter()
+        .position(|r| &r[col("faults")] != "none" && &r[col("completed")] == "false")
+        .expect("a run ended by a fault");
+    let replay = scratch("chaos-replay");
+    let out = campaign(
+        &replay,
+        &["--replay", &format!("11:{k}"), "--duration-s", "6"],
+    );
+    assert_success(&out);
+    let again = self::rows(&replay.join(format!("replay-11-{k}")));
+    assert_eq!(again.len(), 1);
+    assert_eq!(again[0], rows[k]);
+    println!("{text}");
+}
+
+/// Three real-time runs (seed 3's draws with stops, relay kills and garbage: none, a flood
+/// then the relay killed, a 1.55 s stop of the master): every invariant held; the flood was
+/// refused and counted, the dead relay was restarted, rejoined and the run completed with
+/// what it wrote kept aside, and the stopped master's burst of late ticks was counted at its
+/// sender's queue.
+#[test]
+fn real_time_runs_keep_every_invariant_through_a_stop_a_flood_and_a_dead_relay() {
+    let _rt = realtime_guard();
+    let out = scratch("chaos-real");
+    let run = campaign(
+        &out,
+        &[
+            "--clock",
+            "real",
+            "--runs",
+            "3",
+            "--seed",
+            "3",
+            "--faults",
+            "stop,kill-relay,garbage",
+            "--duration-s",
+            "5",
+        ],
+    );
+    assert_success(&run);
+    let text = std::fs::read_to_string(out.join("campaign.csv")).unwrap();
+    println!("{text}");
+    let rows = rows(&out);
+    assert_eq!(&rows[0][1], "none");
+    assert!(rows[1][1].contains("garbage:master") && rows[1][1].contains("kill-relay"));
+    assert!(rows[2][1].starts_with("stop:master"));
+    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
+    let garbage: u64 = timing
+        .lines()
+        .nth(2)
+        .unwrap()
+        .split(',')
+        .nth(3)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(garbage > 100, "the rogue put {garbage} payloads\n{timing}");
+    let s = tests::json(&out.join("runs/1/master.json"));
+    let rejected: u64 = s["inbox"]["rejected"]
+        .as_object()
+        .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum());
+    assert!(
+        rejected > 0,
+        "the master rejected nothing of the flood: {s}"
+    );
+    let col = |r: &csv::StringRecord, k: usize| r[k].to_string();
+    for r in &rows {
+        assert_eq!(col(r, 12), "true", "every run completes: {r:?}");
+    }
+    assert!(
+        out.join("runs/1/channel.1.csv").exists(),
+        "the dead relay's rows were not kept"
+    );
+    let master = tests::json(&out.join("runs/2/master.json"));
+    assert!(
+        master["send_overflow"].as_u64().unwrap_or(0) > 0,
+        "a master stopped 1.55 s catches up in a burst its queue cannot hold: {master}"
+    );
+}
+
+/// Bad flags exit 2 naming them, before any run.
+#[test]
+fn bad_flags_are_refused() {
+    for (args, says) in [
+        (&["chaos", "--faults", "nope"][..], "nope"),
+        (&["chaos", "--replay", "x"][..], "--replay"),
+        (&["chaos", "--runs", "0"][..], "--runs"),
+        (&["chaos", "--duration-s", "0"][..], "--duration-s"),
+    ] {
+        let out = teleop(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+}
+
+/// What seeds 7 and 1 found, replayed: run 6 of seed 7 killed the master at tick 866, whose
+/// `master.csv` then ended inside a row (its writer flushed at a buffer's capacity, not at a
+/// row's end); run 17 killed the relay in lockstep, and both arms, waiting for a grant that
+/// never came and deaf to SIGTERM until the 20 s stall timeout, were killed by `teleop run`
+/// 2 s later, inside a row; run 242 of seed 1 held the master at tick 3343 for the slave's
+/// earlier fault while the master's last samples were still in its own queue and Zenoh's
+/// batch, so the slave could never reach its tick, until Zenoh's 10 s lease declared the
+/// master gone and 215 of its samples were lost unaccounted. All keep every invariant now.
+#[test]
+fn seeds_7_and_1_replayed_keep_every_invariant() {
+    let _rt = realtime_guard();
+    for run in ["7:6", "7:17", "1:242"] {
+        let out = scratch(&format!("chaos-seed-{}", run.replace(':', "-")));
+        let done = campaign(&out, &["--replay", run, "--duration-s", "6"]);
+        assert_success(&done);
+        let text = std::fs::read_to_string(
+            out.join(format!("replay-{}", run.replace(':', "-")))
+                .join("campaign.csv"),
+        )
+        .unwrap();
+        assert!(
+            text.contains(if run == "7:6" {
+                "kill-arm:master@866"
+            } else {
+                "kill-relay"
+            }),
+            "{text}"
+        );
+    }
+}
