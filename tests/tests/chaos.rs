@@ -186,13 +186,11 @@ fn seeds_7_and_1_replayed_keep_every_invariant() {
                 .join("campaign.csv"),
         )
         .unwrap();
-        assert!(
-            text.contains(if run == "7:6" {
-                "kill-arm:master@866"
-            } else {
-                "kill-relay"
-            }),
-            "{text}"
-        );
+        let drawn = match run {
+            "7:6" => "kill-arm:master@866",
+            "7:17" => "kill-relay:channel-emulator@2513",
+            _ => "garbage:slave@3268",
+        };
+        assert!(text.contains(drawn), "{text}");
     }
 }

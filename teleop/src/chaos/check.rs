@@ -20,10 +20,11 @@ pub const CHECKS: [&str; 8] = [
     "twin",
 ];
 
-/// The arms' tip speed no run may exceed, m/s. The paper's arms stay under 1.3 m/s in every
-/// fault-free run of the campaign's scenario and under 1.7 m/s through its faults (the
-/// 1 000-run lockstep campaign, docs/guide/chaos.md); 3 m/s leaves a margin of nearly two and
-/// still catches an arm driven by a wrong or garbage input, which runs away at tens of m/s.
+/// The arms' tip speed no run may exceed, m/s. The paper's arms peaked at 0.501 m/s in every
+/// run of seed 1's 1 000-run lockstep and 100-run real-time campaigns, faults or none (the
+/// operator's motion sets it; docs/guide/chaos.md); 3 m/s leaves a margin of six for other
+/// scenarios and still catches an arm driven by a wrong or garbage input, which runs away at
+/// tens of m/s.
 pub const SPEED_BOUND_M_S: f64 = 3.0;
 
 /// One check's outcome: `Ok`, or why not.

@@ -143,7 +143,7 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         .push(format!("run.duration_s={:?}", args.duration_s));
     let loaded = sc_args.load()?;
     let sc = &loaded.scenario;
-    if sc.hand != common::hand::Hand::Model
+    if matches!(sc.hand, common::hand::Hand::Live(_))
         || sc.master.plant.robot().is_some()
         || sc.slave.plant.robot().is_some()
     {
