@@ -16,6 +16,8 @@ pub struct ChannelLog {
     dirs: [Counts; 2],
     /// Where each final record also goes (`run.mcap`, the live view).
     pub recorder: Option<crate::record::RecordTx>,
+    /// `channel.csv` could not be written (said once).
+    write_failed: bool,
 }
 
 #[derive(Default)]
@@ -32,6 +34,7 @@ impl ChannelLog {
             csv: runfolder::channel::Writer::create(path)?,
             dirs: Default::default(),
             recorder: None,
+            write_failed: false,
         })
     }
 
@@ -73,8 +76,13 @@ impl ChannelLog {
         if let Some(e) = r.error_us {
             d.errors_us.record_us(e);
         }
+        // A file that cannot be written (a full disk) is said once; the relay goes on, as the
+        // arms' control does, and the run fails at its end naming the file (`finish`).
         if let Err(e) = self.csv.write(r) {
-            tracing::warn!("channel-emulator: {e:#}");
+            if !self.write_failed {
+                self.write_failed = true;
+                tracing::warn!("channel-emulator: {e:#}");
+            }
         }
         if let Some(tx) = &self.recorder {
             tx.send(crate::record::Item::Channel(

@@ -208,6 +208,7 @@ pub fn program_main<A: clap::Args + clap::FromArgMatches>(
     run: impl FnOnce(A) -> Result<()>,
 ) -> std::process::ExitCode {
     use clap::Command;
+    use std::io::Write as _;
     let cmd = A::augment_args(Command::new(name))
         .about(about)
         .version(env!("CARGO_PKG_VERSION"));
@@ -219,7 +220,8 @@ pub fn program_main<A: clap::Args + clap::FromArgMatches>(
     match run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{name}: error: {e:#}");
+            // Not `eprintln!`, which panics if stderr cannot be written (a full disk).
+            let _ = writeln!(std::io::stderr(), "{name}: error: {e:#}");
             std::process::ExitCode::from(runfolder::exit::code_for(&e))
         }
     }
@@ -238,6 +240,11 @@ pub fn init_logging() {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_target(false)
+        // tracing-subscriber reports a failed write with `eprintln!`, which panics when stderr
+        // cannot be written: a log on a full disk would kill whichever thread logged (found by
+        // `teleop chaos --faults disk-full`: the relay's scheduler died, the arms waited 20 s
+        // for grants). A lost log line is not worth a thread.
+        .log_internal_errors(false)
         .try_init();
 }
 

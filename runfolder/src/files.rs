@@ -14,7 +14,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        // A full disk: leave no half of it behind.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("writing {}", tmp.display()));
+    }
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())
 }
@@ -48,10 +52,19 @@ pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
 /// that ends on a complete row (a `BufWriter` flushing at its capacity would cut one in two).
 /// A kill during a write can still cut it short; `teleop run` then cuts the file back to its
 /// last row ([`cut_to_last_row`]). The fault campaign (`teleop chaos`) checks both.
+///
+/// A write that fails (a full disk) is undone: the file is cut back to the rows written
+/// before it, so it still ends on a whole row, and the error names the file. After that it
+/// takes no more rows (each push says so at once, holding nothing: a run that goes on
+/// writing to a full disk does not grow in memory).
 pub struct RowFile {
     file: std::fs::File,
     path: std::path::PathBuf,
     buf: Vec<u8>,
+    /// Bytes in the file: whole rows.
+    len: u64,
+    /// The write that failed, said.
+    failed: Option<String>,
 }
 
 /// How much a [`RowFile`] gathers before it writes.
@@ -66,11 +79,16 @@ impl RowFile {
             file,
             path: path.to_path_buf(),
             buf: Vec::with_capacity(ROW_FILE_CHUNK + 4096),
+            len: 0,
+            failed: None,
         })
     }
 
     /// Append `bytes`, one or more whole rows with their newlines.
     pub fn push(&mut self, bytes: &[u8]) -> Result<()> {
+        if let Some(f) = &self.failed {
+            anyhow::bail!("{f}; this row and the later ones are not written");
+        }
         self.buf.extend_from_slice(bytes);
         if self.buf.len() >= ROW_FILE_CHUNK {
             self.flush()?;
@@ -80,13 +98,30 @@ impl RowFile {
 
     /// Write what is gathered.
     pub fn flush(&mut self) -> Result<()> {
-        use std::io::Write as _;
-        if !self.buf.is_empty() {
-            self.file
-                .write_all(&self.buf)
-                .with_context(|| format!("writing {}", self.path.display()))?;
-            self.buf.clear();
+        use std::io::{Seek as _, Write as _};
+        if let Some(f) = &self.failed {
+            anyhow::bail!("{f}; the rows after it are not written");
         }
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        if let Err(e) = self.file.write_all(&self.buf) {
+            self.buf = Vec::new();
+            // Part of it may have landed (a short write before ENOSPC): undo it.
+            let undone = self
+                .file
+                .set_len(self.len)
+                .and_then(|()| self.file.seek(std::io::SeekFrom::Start(self.len)));
+            let note = match undone {
+                Ok(_) => format!("cut back to its {} bytes of whole rows", self.len),
+                Err(u) => format!("and cutting it back to its whole rows failed too: {u}"),
+            };
+            let said = format!("writing {} ({note})", self.path.display());
+            self.failed = Some(format!("{said}: {e}"));
+            return Err(e).context(said);
+        }
+        self.len += self.buf.len() as u64;
+        self.buf.clear();
         Ok(())
     }
 
@@ -259,6 +294,21 @@ mod tests {
         }
         w.flush().unwrap();
         assert_eq!(std::fs::read(&p).unwrap().len(), 5000 * 33);
+    }
+
+    #[test]
+    fn a_write_to_a_full_disk_names_the_file_and_the_reason() {
+        // /dev/full answers every write with ENOSPC (a real full disk, cut back to its whole
+        // rows, is the fault campaign's `disk-full`).
+        let mut w = super::RowFile::create(Path::new("/dev/full")).unwrap();
+        w.push(b"1,2\n").unwrap();
+        let e = format!("{:#}", w.flush().unwrap_err());
+        assert!(e.starts_with("writing /dev/full ("), "{e}");
+        assert!(e.contains("No space left on device"), "{e}");
+        // It holds no more rows, and says why.
+        let again = format!("{:#}", w.push(b"3,4\n").unwrap_err());
+        assert!(again.contains("No space left on device") && again.contains("not written"));
+        assert!(w.buf.is_empty() && w.buf.capacity() == 0);
     }
 
     #[test]

@@ -226,7 +226,9 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("teleop: error: {err:#}");
+            // Not `eprintln!`, which panics if stderr cannot be written (a full disk).
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "teleop: error: {err:#}");
             ExitCode::from(runfolder::exit::code_for(&err))
         }
     }

@@ -12,6 +12,14 @@ fn campaign(out: &Path, extra: &[&str]) -> std::process::Output {
     teleop(&args)
 }
 
+fn header(out: &Path) -> csv::StringRecord {
+    csv::Reader::from_path(out.join("campaign.csv"))
+        .unwrap()
+        .headers()
+        .unwrap()
+        .clone()
+}
+
 fn rows(out: &Path) -> Vec<csv::StringRecord> {
     csv::Reader::from_path(out.join("campaign.csv"))
         .unwrap()
@@ -45,11 +53,7 @@ fn a_lockstep_campaign_is_the_same_twice_and_keeps_every_invariant() {
     for kind in ["kill-arm:", "kill-relay:", "stop:", "term:", "garbage:"] {
         assert!(text.contains(kind), "seed 11 drew no {kind}\n{text}");
     }
-    let header = csv::Reader::from_path(a.join("campaign.csv"))
-        .unwrap()
-        .headers()
-        .unwrap()
-        .clone();
+    let header = header(&a);
     let col = |n: &str| header.iter().position(|h| h == n).unwrap();
     let completed: Vec<&csv::StringRecord> = rows
         .iter()
@@ -116,17 +120,27 @@ fn real_time_runs_keep_every_invariant_through_a_stop_a_flood_and_a_dead_relay()
     assert_eq!(&rows[0][1], "none");
     assert!(rows[1][1].contains("garbage:master") && rows[1][1].contains("kill-relay"));
     assert!(rows[2][1].starts_with("stop:master"));
-    let timing = std::fs::read_to_string(out.join("timing.csv")).unwrap();
-    let garbage: u64 = timing
-        .lines()
-        .nth(2)
+    let timing = csv::Reader::from_path(out.join("timing.csv"))
         .unwrap()
-        .split(',')
-        .nth(3)
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(garbage > 100, "the rogue put {garbage} payloads\n{timing}");
+        .deserialize::<std::collections::HashMap<String, String>>()
+        .map(Result::unwrap)
+        .collect::<Vec<_>>();
+    println!("{timing:?}");
+    let garbage: u64 = timing[1]["garbage_sent"].parse().unwrap();
+    assert!(
+        garbage > 100,
+        "the rogue put {garbage} payloads\n{timing:?}"
+    );
+    // The relay's restart was measured: what `teleop run` and the arms held before the kill
+    // and once the restart had settled (`resources` held, or the campaign would have failed).
+    assert_eq!(timing[1]["relay_restarts"], "1", "{timing:?}");
+    for k in ["plain_fds_growth", "threads_growth", "rss_growth_kib"] {
+        assert!(
+            timing[1][k].parse::<i64>().is_ok(),
+            "{k} not measured: {timing:?}"
+        );
+        assert_eq!(timing[0][k], "", "no relay was killed in run 0: {timing:?}");
+    }
     let s = tests::json(&out.join("runs/1/master.json"));
     let rejected: u64 = s["inbox"]["rejected"]
         .as_object()
@@ -135,9 +149,10 @@ fn real_time_runs_keep_every_invariant_through_a_stop_a_flood_and_a_dead_relay()
         rejected > 0,
         "the master rejected nothing of the flood: {s}"
     );
-    let col = |r: &csv::StringRecord, k: usize| r[k].to_string();
+    let header = header(&out);
+    let completed = header.iter().position(|h| h == "completed").unwrap();
     for r in &rows {
-        assert_eq!(col(r, 12), "true", "every run completes: {r:?}");
+        assert_eq!(&r[completed], "true", "every run completes: {r:?}");
     }
     assert!(
         out.join("runs/1/channel.1.csv").exists(),
@@ -148,6 +163,75 @@ fn real_time_runs_keep_every_invariant_through_a_stop_a_flood_and_a_dead_relay()
         master["send_overflow"].as_u64().unwrap_or(0) > 0,
         "a master stopped 1.55 s catches up in a burst its queue cannot hold: {master}"
     );
+}
+
+/// The effective user is root (`Uid:` of /proc/self/status: real, effective, ...).
+fn root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("Uid:"))
+        .and_then(|u| u.split_whitespace().nth(1).map(|e| e == "0"))
+        .unwrap()
+}
+
+/// A full disk (`disk-full`: each run folder a 32 MiB tmpfs of its own, filled at the drawn
+/// tick): the run ends, exit 1, `teleop run`'s console naming the file it could not write;
+/// every CSV on a whole row, no half-written file, no mount left behind; the same table
+/// twice. Without root it is refused up front.
+#[test]
+fn seed_2s_full_disks_end_their_runs_naming_the_file_and_leave_no_mount() {
+    let _rt = realtime_guard();
+    let (a, b) = (scratch("chaos-disk-a"), scratch("chaos-disk-b"));
+    let flags = [
+        "--runs",
+        "8",
+        "--seed",
+        "2",
+        "--faults",
+        "disk-full,stop",
+        "--duration-s",
+        "6",
+    ];
+    let out_a = campaign(&a, &flags);
+    if !root() {
+        assert_eq!(out_a.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out_a.stderr).contains("needs root"));
+        return;
+    }
+    assert_success(&out_a);
+    assert_success(&campaign(&b, &flags));
+    let bytes = |d: &Path| std::fs::read(d.join("campaign.csv")).unwrap();
+    assert_eq!(
+        bytes(&a),
+        bytes(&b),
+        "two lockstep campaigns of one seed differ"
+    );
+    let text = String::from_utf8(bytes(&a)).unwrap();
+    println!("{text}");
+    let header = header(&a);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let full: Vec<csv::StringRecord> = rows(&a)
+        .into_iter()
+        .filter(|r| &r[col("ended_by")] == "disk-full")
+        .collect();
+    assert!(
+        full.len() >= 2,
+        "seed 2 filled fewer than two disks:\n{text}"
+    );
+    for r in &full {
+        assert_eq!(&r[col("exit")], "1", "{r:?}");
+        let console =
+            std::fs::read_to_string(a.join(format!("runs/{}.log", &r[col("run")]))).unwrap();
+        assert!(
+            console.contains("No space left on device") && !console.contains("panicked"),
+            "{console}"
+        );
+    }
+    let mounts = std::fs::read_to_string("/proc/self/mounts").unwrap();
+    for d in [&a, &b] {
+        assert!(!mounts.contains(d.to_str().unwrap()), "{mounts}");
+    }
 }
 
 /// Bad flags exit 2 naming them, before any run.

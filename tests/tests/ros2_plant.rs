@@ -347,9 +347,16 @@ fn an_outside_robot_closes_the_loop_as_the_built_in_plant_does() {
     // over each 1 ms step and a state up to a period old move the paper run by 0.23-1.24 mm
     // over eight runs, more the older the state (the phase between the robot's clock and the
     // arm's is chance: state age p50 0.13 ms gave 0.23 mm, 1.05 ms gave 1.24 mm); held to
-    // 2.5 mm. A wrong sign, joint order or unit would be metres.
+    // 2.5 mm. A VM stall ages one state by more: CI measured 3.97 mm with a state 13.4 ms old
+    // (p99 1.34 ms), so where the worst state was older than 5 ms the bound is 8 mm, twice
+    // that. A wrong sign, joint order or unit would be metres.
     let dev_m = num(cmp, "max_deviation_m");
-    assert!(dev_m < 2.5e-3, "{dev_m} m");
+    let bound_m = if num(&p, "state_age_ms.max") < 5.0 {
+        2.5e-3
+    } else {
+        8e-3
+    };
+    assert!(dev_m < bound_m, "{dev_m} m (bound {bound_m} m), {p}");
     assert!(
         dev_m > 0.0,
         "an outside plant cannot be bit for bit the model"

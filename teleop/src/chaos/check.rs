@@ -9,7 +9,7 @@ use serde_json::Value;
 use std::path::Path;
 
 /// The checks, in `campaign.csv`'s column order.
-pub const CHECKS: [&str; 8] = [
+pub const CHECKS: [&str; 9] = [
     "ended",
     "orphans",
     "summary",
@@ -18,6 +18,7 @@ pub const CHECKS: [&str; 8] = [
     "finite",
     "speed",
     "twin",
+    "resources",
 ];
 
 /// The arms' tip speed no run may exceed, m/s. The paper's arms peaked at 0.501 m/s in every
@@ -84,6 +85,14 @@ pub fn check(dir: &Path, clock: ClockMode, faults: &[Fault], ran: &Ran) -> Findi
     if !f.completed {
         f.ended_by = ended_by(reason).into();
     }
+    // A full disk is named where `teleop run` could still write: its console, outside the
+    // run folder (the folder's own `summary.json` may not fit).
+    let console = std::fs::read_to_string(dir.with_extension("log")).unwrap_or_default();
+    let full = applied.iter().any(|x| x.kind == Kind::DiskFull);
+    let disk_named = console.contains(NO_SPACE) || reason.contains(NO_SPACE);
+    if full && !f.completed && disk_named {
+        f.ended_by = "disk-full".into();
+    }
     let (speed, speed_outcome, finite) = arms(dir);
     f.peak_speed_m_s = speed;
     if let Some(s) = &summary {
@@ -103,12 +112,15 @@ pub fn check(dir: &Path, clock: ClockMode, faults: &[Fault], ran: &Ran) -> Findi
         } else {
             Err(format!("left running: {}", ran.left_behind.join(", ")))
         },
-        summary_check(summary.as_ref()),
+        summary_check(dir, summary.as_ref(), full, &console),
         csvs(dir),
         accounting(dir, f.completed),
         finite,
         speed_outcome,
         twin(clock, &applied, &f),
+        ran.across
+            .as_ref()
+            .map_or(Ok(()), super::gauge::Across::check),
     ];
     f
 }
@@ -132,22 +144,34 @@ fn run_ender<'a>(applied: &[&'a Fault], clock: ClockMode) -> Option<&'a Fault> {
     applied
         .iter()
         .find(|f| match f.kind {
-            Kind::KillArm | Kind::Term => true,
+            Kind::KillArm | Kind::Term | Kind::DiskFull => true,
             Kind::KillRelay => clock == ClockMode::Lockstep,
             Kind::Stop | Kind::Garbage => false,
         })
         .copied()
 }
 
+/// Longer than this, a lockstep run had a program wait out its stall timeout (20 s by
+/// default): lockstep runs took 0.8 s at the median and at most 4.6 s in seed 1's campaigns,
+/// kills and 2 s stops included; seed 2's first full disk took 21.9 s (docs/guide/chaos.md).
+const LOCKSTEP_STALLED_S: f64 = 20.0;
+
 fn ended(clock: ClockMode, applied: &[&Fault], ran: &Ran, f: &Findings) -> Outcome {
     if ran.hung {
         return Err("hung: killed at the campaign's timeout".into());
+    }
+    if clock == ClockMode::Lockstep && ran.wall_s > LOCKSTEP_STALLED_S {
+        return Err(format!(
+            "took {:.1} s: a program waited out its lockstep stall timeout",
+            ran.wall_s
+        ));
     }
     let code = ran.exit_code;
     match run_ender(applied, clock) {
         Some(e) => {
             let who = match e.kind {
                 Kind::Term => "interrupted",
+                Kind::DiskFull => "disk-full",
                 _ => e.target.role(),
             };
             if code != Some(1) || f.completed || f.ended_by != who {
@@ -179,8 +203,34 @@ fn ended(clock: ClockMode, applied: &[&Fault], ran: &Ran, f: &Findings) -> Outco
     Ok(())
 }
 
-fn summary_check(s: Option<&Value>) -> Outcome {
-    let s = s.ok_or("summary.json missing or not JSON")?;
+/// What the kernel's ENOSPC reads as.
+const NO_SPACE: &str = "No space left on device";
+
+/// `summary.json` exists, parses, says `completed` and why not; on a full disk it may be
+/// missing if `teleop run`'s console names the disk and a file of the folder. No file is
+/// left half-written (a `*.tmp` of an atomic write).
+fn summary_check(dir: &Path, s: Option<&Value>, full: bool, console: &str) -> Outcome {
+    let tmp: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .filter(|n| n.ends_with(".tmp"))
+                .collect()
+        })
+        .unwrap_or_default();
+    if !tmp.is_empty() {
+        return Err(format!("half-written files left: {}", tmp.join(", ")));
+    }
+    let named = console
+        .lines()
+        .any(|l| l.contains(NO_SPACE) && l.contains(&*dir.to_string_lossy()));
+    if s.is_none() && full && named {
+        return Ok(());
+    }
+    let s = s.ok_or(if full {
+        "summary.json missing, and teleop run's console names no file of the full disk"
+    } else {
+        "summary.json missing or not JSON"
+    })?;
     match s["completed"].as_bool() {
         None => Err("summary.json has no completed".into()),
         Some(false) if s["reason"].as_str().is_none_or(str::is_empty) => {

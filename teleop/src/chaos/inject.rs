@@ -13,6 +13,7 @@
 //! only samples from ticks before the stopped one's, up to its own tick less the least delay.
 //! In real time they are applied as their markers stop: waiting would lengthen a stop.
 
+use super::gauge::Gauge;
 use super::plan::{Fault, Kind, Target};
 use super::procs;
 use runfolder::ClockMode;
@@ -40,6 +41,8 @@ pub struct RunPlan<'a> {
     pub faults: Vec<Fault>,
     /// Longer than this and the run is hung: killed, and said so.
     pub timeout: Duration,
+    /// The scenario's duration: the arms run at least this long.
+    pub duration: Duration,
     /// The campaign's Ctrl-C: `teleop run` is told to stop, and the run is not judged.
     pub stop: &'a net::node::StopFlag,
 }
@@ -57,6 +60,8 @@ pub struct Ran {
     pub left_behind: Vec<String>,
     /// Garbage payloads the rogue put.
     pub garbage_sent: u64,
+    /// What `teleop run` and the arms held across the relay's restarts (real time).
+    pub across: Option<super::gauge::Across>,
     /// The campaign was interrupted during this run.
     pub interrupted: bool,
     pub wall_s: f64,
@@ -84,6 +89,12 @@ pub fn pause_variable(faults: &[Fault]) -> String {
 /// Start `teleop run`, apply the plan's faults, wait for it and for what it leaves behind.
 pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
     let log = std::fs::File::create(&plan.log)?;
+    let disk = plan
+        .faults
+        .iter()
+        .any(|f| f.kind == Kind::DiskFull)
+        .then(|| super::disk::Tmpfs::mount(&plan.dir))
+        .transpose()?;
     let started = Instant::now();
     let mut child = Command::new(plan.exe)
         .arg("run")
@@ -118,6 +129,8 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
         done: vec![false; plan.faults.len()],
         seen: Default::default(),
         ended_by: None,
+        gauge: Gauge::new(started, plan.duration),
+        disk: disk.as_ref(),
     };
     loop {
         if let Some(status) = child.try_wait()? {
@@ -138,6 +151,11 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
             break;
         }
         injector.step(&mut ran, rogue.as_ref());
+        if injector.gauge.due() {
+            let relay_up = injector.pid_of(Target::Relay).is_some();
+            let lasting = injector.lasting();
+            injector.gauge.record(&lasting, relay_up);
+        }
         std::thread::sleep(Duration::from_micros(300));
     }
     for k in 0..plan.faults.len() {
@@ -155,7 +173,13 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
     if let Some(r) = rogue {
         ran.garbage_sent = r.finish();
     }
+    ran.across = injector.gauge.finish();
     ran.left_behind = reap(&plan.dir);
+    if let Some(d) = disk {
+        if let Err(e) = d.finish() {
+            ran.left_behind.push(format!("{e:#}"));
+        }
+    }
     ran.wall_s = started.elapsed().as_secs_f64();
     Ok(ran)
 }
@@ -194,9 +218,21 @@ struct Injector<'a> {
     /// The fault that ended the run, once applied: none after it is (so that what a run
     /// suffered does not depend on how fast its end spreads).
     ended_by: Option<Fault>,
+    gauge: Gauge,
+    /// The run folder's own tmpfs, for `disk-full`.
+    disk: Option<&'a super::disk::Tmpfs>,
 }
 
 impl Injector<'_> {
+    /// The processes a relay's restart must leave as they were.
+    fn lasting(&self) -> [(&'static str, Option<i32>); 3] {
+        [
+            ("run", Some(self.run_pid)),
+            ("master", self.pid_of(Target::Master)),
+            ("slave", self.pid_of(Target::Slave)),
+        ]
+    }
+
     fn pid_of(&self, t: Target) -> Option<i32> {
         match t {
             Target::Run => Some(self.run_pid),
@@ -285,6 +321,10 @@ impl Injector<'_> {
                 self.ended_by = Some(*f);
             }
             Kind::KillRelay => {
+                if self.plan.clock == ClockMode::Real {
+                    let lasting = self.lasting();
+                    self.gauge.relay_killed(&lasting);
+                }
                 procs::signal(pid, libc::SIGKILL);
                 // In real time `teleop run` restarts it and the run goes on.
                 if self.plan.clock == ClockMode::Lockstep {
@@ -293,6 +333,12 @@ impl Injector<'_> {
             }
             Kind::Term => {
                 procs::signal(pid, libc::SIGTERM);
+                self.ended_by = Some(*f);
+            }
+            Kind::DiskFull => {
+                if let Some(d) = self.disk {
+                    d.fill();
+                }
                 self.ended_by = Some(*f);
             }
             Kind::Stop => {

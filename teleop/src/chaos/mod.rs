@@ -5,6 +5,8 @@
 //! `REPORT.md` at the end. A failed run is one command to replay (`--replay SEED:RUN`).
 
 mod check;
+mod disk;
+mod gauge;
 mod inject;
 mod plan;
 mod procs;
@@ -34,7 +36,8 @@ pub struct ChaosArgs {
     /// real time, the same draws, the outcomes measured.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The kinds of fault drawn (comma list; default all).
+    /// The kinds of fault drawn (comma list). Default: all but `disk-full`, which mounts a
+    /// tmpfs for each run folder and so needs root.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = Kind::ALL.to_vec())]
     pub faults: Vec<Kind>,
     #[command(flatten)]
@@ -126,17 +129,31 @@ pub struct Done {
     pub findings: check::Findings,
 }
 
-pub fn run(args: ChaosArgs) -> Result<()> {
-    let (seed, runs) = args.runs()?;
+/// The flags that need no scenario to judge.
+fn check_flags(args: &ChaosArgs) -> Result<()> {
     if !(args.duration_s > 0.0 && args.duration_s <= 600.0) {
         return Err(bad(format!(
             "--duration-s {}: expected more than 0 and at most 600 s",
             args.duration_s
         )));
     }
+    if let Some(k) = args.faults.iter().find(|k| k.needs_root()) {
+        if !disk::may_mount() {
+            return Err(bad(format!(
+                "--faults {}: mounts a tmpfs for each run folder, which needs root",
+                k.name()
+            )));
+        }
+    }
     if args.jobs == 0 {
         return Err(bad("--jobs 0: expected at least 1".into()));
     }
+    Ok(())
+}
+
+pub fn run(args: ChaosArgs) -> Result<()> {
+    let (seed, runs) = args.runs()?;
+    check_flags(&args)?;
     let mut sc_args = args.scenario.clone();
     sc_args
         .set
@@ -216,6 +233,10 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         jobs: args.jobs,
     };
     table::write_report(&out, &head, &all, |k| args.replay_command(seed, k))?;
+    let mounts = disk::mounts_under(&out);
+    if !mounts.is_empty() {
+        anyhow::bail!("the campaign left mounts behind: {}", mounts.join(", "));
+    }
     let failed: Vec<&Done> = all.iter().filter(|d| !d.findings.held()).collect();
     println!(
         "  {} run(s), {} faults applied, {} with every invariant held; {:.0} s",
@@ -295,6 +316,7 @@ impl Campaign<'_> {
             port: net::session::free_loopback_port(false)?,
             faults: faults.clone(),
             timeout: self.timeout,
+            duration: Duration::from_secs_f64(self.args.duration_s),
             stop: self.stop,
         };
         let ran = inject::run(&plan)?;

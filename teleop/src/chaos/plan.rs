@@ -19,10 +19,13 @@ pub enum Kind {
     Term,
     /// A rogue Zenoh peer floods an arm's delayed input with garbage for a drawn time.
     Garbage,
+    /// The run folder, a small tmpfs of its own, filled up: it stays full to the run's end.
+    /// Needs root (the mount); not among the default kinds.
+    DiskFull,
 }
 
 impl Kind {
-    /// Every kind, in the order `--faults` lists them.
+    /// The kinds `--faults` draws by default, in its order: those any user may inject.
     pub const ALL: [Kind; 5] = [
         Kind::KillArm,
         Kind::KillRelay,
@@ -39,7 +42,13 @@ impl Kind {
             Kind::Stop => "stop",
             Kind::Term => "term",
             Kind::Garbage => "garbage",
+            Kind::DiskFull => "disk-full",
         }
+    }
+
+    /// It needs root (a mount).
+    pub fn needs_root(self) -> bool {
+        self == Kind::DiskFull
     }
 
     /// The programs this kind may hit.
@@ -48,7 +57,7 @@ impl Kind {
             Kind::KillArm | Kind::Garbage => &[Target::Master, Target::Slave],
             Kind::KillRelay => &[Target::Relay],
             Kind::Stop => &[Target::Master, Target::Slave, Target::Relay],
-            Kind::Term => &[Target::Run],
+            Kind::Term | Kind::DiskFull => &[Target::Run],
         }
     }
 
@@ -58,7 +67,7 @@ impl Kind {
         match self {
             Kind::Stop => (0.1, 2.0),
             Kind::Garbage => (0.5, 2.0),
-            Kind::KillArm | Kind::KillRelay | Kind::Term => (0.0, 0.0),
+            Kind::KillArm | Kind::KillRelay | Kind::Term | Kind::DiskFull => (0.0, 0.0),
         }
     }
 }

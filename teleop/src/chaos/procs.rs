@@ -88,6 +88,111 @@ pub fn naming(dir: &Path) -> Vec<Proc> {
         .collect()
 }
 
+/// What a process holds: what a restart beside it must not make grow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Holdings {
+    /// Open file descriptors (`/proc/<pid>/fd`).
+    pub fds: usize,
+    /// Of them, the files, pipes and event descriptors: all but the sockets and Zenoh's
+    /// shared-memory segments (`/dev/shm/*.zenoh`), which follow the peers a process is
+    /// linked to (a restarted relay may open a second link to an arm, and its segment
+    /// replaces the dead one's).
+    pub plain_fds: usize,
+    /// Sockets (TCP ones in `/proc/<pid>/net/tcp{,6}`) in a state other than established or
+    /// listening: a connection whose other end has gone (`CLOSE_WAIT`), left open.
+    pub stale_sockets: usize,
+    /// Threads (`/proc/<pid>/task`).
+    pub threads: usize,
+    /// Of them, those the program started itself: all but Zenoh's runtime pools' (tokio pools
+    /// named `app-<n>`, `acc-<n>`, `tx-<n>`, `rx-<n>`, `net-<n>`, numbered uniquely, whose
+    /// blocking threads Zenoh starts on demand, up to 50 a pool, and which end after 10 s
+    /// idle: an arm's pool grows by one after a reconnection and shrinks later, not a leak).
+    /// A thread that inherited a pool thread's name (an unnamed one it started) is a second
+    /// of that name, and counts here.
+    pub own_threads: usize,
+    /// Resident memory, KiB (`VmRSS:`).
+    pub rss_kib: u64,
+}
+
+/// What `pid` holds now; `None` if it is gone (or a zombie, which holds nothing).
+pub fn holdings(pid: i32) -> Option<Holdings> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))?
+            .split_whitespace()
+            .next()?
+            .parse()
+            .ok()
+    };
+    let targets: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .ok()?
+        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+        .map(|t| t.to_string_lossy().into_owned())
+        .collect();
+    let tcp = tcp_states(pid);
+    let socket = |t: &String| {
+        t.strip_prefix("socket:[")?
+            .strip_suffix(']')?
+            .parse::<u64>()
+            .ok()
+    };
+    let plain_fds = targets
+        .iter()
+        .filter(|t| socket(t).is_none() && !(t.starts_with("/dev/shm/") && t.ends_with(".zenoh")))
+        .count();
+    let stale_sockets = targets
+        .iter()
+        .filter_map(socket)
+        .filter(|inode| tcp.get(inode).is_some_and(|st| !matches!(*st, 0x01 | 0x0A)))
+        .count();
+    let names: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .ok()?
+        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
+        .map(|n| n.trim_end().to_string())
+        .collect();
+    let pools: std::collections::BTreeSet<&String> =
+        names.iter().filter(|n| zenoh_pool_thread(n)).collect();
+    Some(Holdings {
+        fds: targets.len(),
+        plain_fds,
+        stale_sockets,
+        threads: names.len(),
+        own_threads: names.len() - pools.len(),
+        rss_kib: field("VmRSS:")?,
+    })
+}
+
+/// The TCP sockets of `pid`'s network namespace: inode to state (`01` established, `0A`
+/// listening, `08` close-wait, ...; the kernel's `tcp_states.h`).
+fn tcp_states(pid: i32) -> std::collections::HashMap<u64, u8> {
+    let mut states = std::collections::HashMap::new();
+    for table in ["tcp", "tcp6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
+            continue;
+        };
+        for line in text.lines().skip(1) {
+            let w: Vec<&str> = line.split_whitespace().collect();
+            if let (Some(st), Some(inode)) = (w.get(3), w.get(9)) {
+                if let (Ok(st), Ok(inode)) = (u8::from_str_radix(st, 16), inode.parse()) {
+                    states.insert(inode, st);
+                }
+            }
+        }
+    }
+    states
+}
+
+/// A name Zenoh's runtime pools give their threads (`zenoh-runtime`'s `ZRuntime`).
+fn zenoh_pool_thread(name: &str) -> bool {
+    name.split_once('-').is_some_and(|(pool, n)| {
+        ["app", "acc", "tx", "rx", "net"].contains(&pool)
+            && !n.is_empty()
+            && n.bytes().all(|b| b.is_ascii_digit())
+    })
+}
+
 /// Send `signal` to `pid`; false if it is gone.
 pub fn signal(pid: i32, signal: libc::c_int) -> bool {
     // SAFETY: kill(2) with a pid we found and a valid signal number.
@@ -102,6 +207,45 @@ mod tests {
         assert!(matches!(super::state(me), Some('R' | 'S')));
         assert!(super::parent(me).is_some());
         assert!(super::state(i32::MAX).is_none());
+    }
+
+    #[test]
+    fn files_opened_show_in_what_a_process_holds() {
+        // Two shells, one holding two more files; each waits in `sleep` (exec'd: the shell's
+        // descriptors are the sleep's).
+        let spawn = |script: &str| {
+            std::process::Command::new("sh")
+                .args(["-c", script])
+                .spawn()
+                .unwrap()
+        };
+        let mut plain = spawn("exec sleep 30");
+        let mut more = spawn("exec 3</dev/null 4</dev/null; exec sleep 30");
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        let (a, b) = loop {
+            let (a, b) = (
+                super::holdings(plain.id() as i32).unwrap(),
+                super::holdings(more.id() as i32).unwrap(),
+            );
+            if b.fds == a.fds + 2 || std::time::Instant::now() > deadline {
+                break (a, b);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        };
+        for c in [&mut plain, &mut more] {
+            c.kill().unwrap();
+            c.wait().unwrap();
+        }
+        assert_eq!(b.fds, a.fds + 2, "{a:?} {b:?}");
+        assert_eq!(b.plain_fds, a.plain_fds + 2, "{a:?} {b:?}");
+        assert_eq!((a.stale_sockets, b.stale_sockets), (0, 0));
+        assert_eq!((a.threads, b.threads, a.own_threads), (1, 1, 1));
+        assert!(super::zenoh_pool_thread("rx-12") && super::zenoh_pool_thread("app-0"));
+        for n in ["rx-", "rows", "master-send", "tx-1a", "teleop"] {
+            assert!(!super::zenoh_pool_thread(n), "{n}");
+        }
+        assert!(a.rss_kib > 0, "{a:?}");
+        assert!(super::holdings(plain.id() as i32).is_none());
     }
 
     #[test]

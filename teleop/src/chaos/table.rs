@@ -75,13 +75,33 @@ pub fn write_csv(out: &Path, all: &[Done]) -> Result<()> {
     }
     runfolder::files::write_atomic(&out.join("campaign.csv"), &w.into_inner()?)?;
     let mut t = csv::Writer::from_writer(Vec::new());
-    t.write_record(["run", "wall_s", "peak_speed_m_s", "garbage_sent"])?;
+    t.write_record([
+        "run",
+        "wall_s",
+        "peak_speed_m_s",
+        "garbage_sent",
+        "relay_restarts",
+        "plain_fds_growth",
+        "threads_growth",
+        "zenoh_pool_threads_growth",
+        "rss_growth_kib",
+    ])?;
     for d in all {
+        let across = d.ran.across.as_ref();
+        let growth = across.and_then(super::gauge::Across::growth);
+        let g = |f: fn((i64, i64, i64)) -> i64| growth.map_or(String::new(), |v| f(v).to_string());
         t.write_record([
             d.run.to_string(),
             format!("{:.3}", d.ran.wall_s),
             format!("{:.4}", d.findings.peak_speed_m_s),
             d.ran.garbage_sent.to_string(),
+            across.map_or(0, |a| a.kills).to_string(),
+            g(|v| v.0),
+            g(|v| v.1),
+            across
+                .and_then(super::gauge::Across::pool_growth)
+                .map_or(String::new(), |v| v.to_string()),
+            g(|v| v.2),
         ])?;
     }
     runfolder::files::write_atomic(&out.join("timing.csv"), &t.into_inner()?)?;
@@ -153,6 +173,7 @@ pub fn write_report(
             .count();
         writeln!(r, "| {name} | {} | {broken} |", all.len() - broken)?;
     }
+    resources(&mut r, all)?;
     // The worst completed runs by deviation, the fastest arms.
     let mut worst: Vec<&Done> = all
         .iter()
@@ -197,6 +218,34 @@ pub fn write_report(
     }
     runfolder::files::write_atomic(&out.join("REPORT.md"), r.as_bytes())?;
     Ok(())
+}
+
+/// What the lasting processes gained across relay restarts, where it was measured.
+fn resources(r: &mut String, all: &[Done]) -> std::fmt::Result {
+    let grown: Vec<(i64, i64, i64)> = all
+        .iter()
+        .filter_map(|d| d.ran.across.as_ref()?.growth())
+        .collect();
+    if grown.is_empty() {
+        return Ok(());
+    }
+    let max = |f: fn(&(i64, i64, i64)) -> i64| grown.iter().map(f).max().unwrap_or(0);
+    writeln!(
+        r,
+        "
+Across relay restarts, measured in {} run(s) (`resources`: `teleop run` and the arms \
+         sampled before the relay was first killed and once the last restart had settled): the \
+         largest growth of any of them was {} file(s), pipe(s) or event descriptor(s), {} thread(s) of its own, {} \
+         KiB resident; of Zenoh's runtime pools' threads, {} (per run in `timing.csv`).",
+        grown.len(),
+        max(|g| g.0),
+        max(|g| g.1),
+        max(|g| g.2),
+        all.iter()
+            .filter_map(|d| d.ran.across.as_ref()?.pool_growth())
+            .max()
+            .unwrap_or(0)
+    )
 }
 
 /// The fault kinds against the outcomes.

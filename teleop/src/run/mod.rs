@@ -489,7 +489,12 @@ pub fn run_to_dir(loaded: &LoadedScenario, dir: &Path, launch: &Launch) -> Resul
     let started = Instant::now();
     if let Err(e) = run_children(dir, launch, &stop) {
         let reason = format!("{e:#}");
-        write_incomplete_summary(dir, loaded, &launch.session, &reason)?;
+        if let Err(w) = write_incomplete_summary(dir, loaded, &launch.session, &reason) {
+            // A full disk: say what ended the run and that its summary could not say it.
+            return Err(e.context(format!(
+                "the run failed and summary.json could not be written ({w:#})"
+            )));
+        }
         return Err(e);
     }
     let wall_time_s = started.elapsed().as_secs_f64();
