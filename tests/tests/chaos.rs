@@ -194,9 +194,16 @@ fn seed_2s_full_disks_end_their_runs_naming_the_file_and_leave_no_mount() {
         "6",
     ];
     let out_a = campaign(&a, &flags);
-    if !root() {
-        assert_eq!(out_a.status.code(), Some(2));
-        assert!(String::from_utf8_lossy(&out_a.stderr).contains("needs root"));
+    // Not root, or a container without the right to mount: refused up front, saying why.
+    if !root() || out_a.status.code() == Some(2) {
+        let stderr = String::from_utf8_lossy(&out_a.stderr);
+        assert_eq!(out_a.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains("needs root and the right to mount"),
+            "{stderr}"
+        );
+        assert!(!a.join("campaign.csv").exists());
+        println!("refused, as it must be here: {stderr}");
         return;
     }
     assert_success(&out_a);

@@ -15,10 +15,20 @@ const SIZE: &str = "size=32m,mode=0755";
 /// The file that fills it.
 const FILLER: &str = ".chaos-disk-full";
 
-/// The effective user is root, as a mount needs.
-pub fn may_mount() -> bool {
+/// This process may mount a tmpfs (root, and not a container without the capability): tried
+/// on a folder of its own, then taken away. `Err` says why not.
+pub fn may_mount() -> Result<(), String> {
     // SAFETY: geteuid(2) has no preconditions.
-    unsafe { libc::geteuid() == 0 }
+    if unsafe { libc::geteuid() } != 0 {
+        return Err("not root".into());
+    }
+    let probe = std::env::temp_dir().join(format!("teleop-chaos-probe-{}", std::process::id()));
+    let tried = Tmpfs::mount(&probe).and_then(|t| {
+        let mut t = t;
+        t.unmount()
+    });
+    let _ = std::fs::remove_dir(&probe);
+    tried.map_err(|e| format!("{e:#}"))
 }
 
 fn c_path(p: &Path) -> Result<CString> {
@@ -87,6 +97,15 @@ impl Tmpfs {
         copy.push(".copy");
         let copy = PathBuf::from(copy);
         copy_tree(&self.dir, &copy)?;
+        self.unmount()?;
+        std::fs::remove_dir(&self.dir)?;
+        std::fs::rename(&copy, &self.dir)?;
+        Ok(())
+    }
+}
+
+impl Tmpfs {
+    fn unmount(&mut self) -> Result<()> {
         let target = c_path(&self.dir)?;
         // SAFETY: umount2(2) with a NUL-terminated path that outlives the call.
         if unsafe { libc::umount2(target.as_ptr(), 0) } != 0 {
@@ -97,8 +116,6 @@ impl Tmpfs {
             );
         }
         self.done = true;
-        std::fs::remove_dir(&self.dir)?;
-        std::fs::rename(&copy, &self.dir)?;
         Ok(())
     }
 }

@@ -138,9 +138,9 @@ fn check_flags(args: &ChaosArgs) -> Result<()> {
         )));
     }
     if let Some(k) = args.faults.iter().find(|k| k.needs_root()) {
-        if !disk::may_mount() {
+        if let Err(why) = disk::may_mount() {
             return Err(bad(format!(
-                "--faults {}: mounts a tmpfs for each run folder, which needs root",
+                "--faults {}: mounts a tmpfs for each run folder, which needs root and the right to mount ({why})",
                 k.name()
             )));
         }
