@@ -241,6 +241,88 @@ fn seed_2s_full_disks_end_their_runs_naming_the_file_and_leave_no_mount() {
     }
 }
 
+/// Partitions (`partition`: DROP rules on the TCP connections between an arm and the relay,
+/// both ways, for 0.1-2 s): in lockstep each run is its twin bit for bit however long its
+/// arms were cut off, and a run cut for 2.1 s in all cannot have taken less; in real time a
+/// run with a relay killed between two partitions keeps every invariant. No rule is left.
+/// Without root it is refused up front.
+#[test]
+fn seed_4s_partitions_leave_lockstep_runs_their_twins_and_no_rule_behind() {
+    let _rt = realtime_guard();
+    let out = scratch("chaos-partition");
+    let flags = [
+        "--runs",
+        "8",
+        "--seed",
+        "4",
+        "--faults",
+        "partition",
+        "--duration-s",
+        "6",
+    ];
+    let done = campaign(&out, &flags);
+    if !root() || done.status.code() == Some(2) {
+        let stderr = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(done.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains("packet-filter rules"), "{stderr}");
+        return;
+    }
+    assert_success(&done);
+    let text = std::fs::read_to_string(out.join("campaign.csv")).unwrap();
+    println!("{text}");
+    let header = header(&out);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let rows = rows(&out);
+    let cut: usize = rows
+        .iter()
+        .map(|r| r[col("faults")].matches("partition:").count())
+        .sum();
+    assert!(cut >= 8, "seed 4 drew {cut} partitions\n{text}");
+    for r in &rows {
+        assert_eq!(&r[col("not_applied")], "", "{r:?}");
+        assert_eq!(&r[col("verdict")], "identical", "{r:?}");
+    }
+    // Run 0 was cut for 0.827 s and 1.283 s; a lockstep run needs both arms' samples, so it
+    // cannot end sooner (measured 3.3 s; uncut runs take 0.25 s).
+    let wall: f64 = std::fs::read_to_string(out.join("timing.csv"))
+        .unwrap()
+        .lines()
+        .nth(1)
+        .and_then(|l| l.split(',').nth(1)?.parse().ok())
+        .unwrap();
+    assert!(wall > 2.11, "run 0 took {wall} s: the cuts did not hold it");
+    let real = scratch("chaos-partition-real");
+    let replay = campaign(
+        &real,
+        &[
+            "--replay",
+            "4:3",
+            "--clock",
+            "real",
+            "--faults",
+            "partition,stop,kill-relay",
+            "--duration-s",
+            "5",
+        ],
+    );
+    assert_success(&replay);
+    let text = std::fs::read_to_string(real.join("replay-4-3/campaign.csv")).unwrap();
+    println!("{text}");
+    assert!(
+        text.contains("partition:slave@887+1.000s;kill-relay"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("partition:slave@887+1.000s ("),
+        "the first cut was not applied: {text}"
+    );
+    let rules = std::process::Command::new("iptables")
+        .args(["-w", "-S", "OUTPUT"])
+        .output()
+        .unwrap();
+    assert!(!String::from_utf8_lossy(&rules.stdout).contains("teleop-chaos"));
+}
+
 /// Bad flags exit 2 naming them, before any run.
 #[test]
 fn bad_flags_are_refused() {

@@ -110,7 +110,7 @@ pub fn check(dir: &Path, clock: ClockMode, faults: &[Fault], ran: &Ran) -> Findi
         if ran.left_behind.is_empty() {
             Ok(())
         } else {
-            Err(format!("left running: {}", ran.left_behind.join(", ")))
+            Err(format!("left behind: {}", ran.left_behind.join(", ")))
         },
         summary_check(dir, summary.as_ref(), full, &console),
         csvs(dir),
@@ -146,7 +146,7 @@ fn run_ender<'a>(applied: &[&'a Fault], clock: ClockMode) -> Option<&'a Fault> {
         .find(|f| match f.kind {
             Kind::KillArm | Kind::Term | Kind::DiskFull => true,
             Kind::KillRelay => clock == ClockMode::Lockstep,
-            Kind::Stop | Kind::Garbage => false,
+            Kind::Stop | Kind::Garbage | Kind::Partition => false,
         })
         .copied()
 }
@@ -461,7 +461,7 @@ fn twin(clock: ClockMode, applied: &[&Fault], f: &Findings) -> Outcome {
     }
     let touched = applied
         .iter()
-        .any(|x| x.kind == Kind::Stop || x.target == Target::Relay);
+        .any(|x| matches!(x.kind, Kind::Stop | Kind::Partition) || x.target == Target::Relay);
     let ok = match clock {
         ClockMode::Lockstep => f.verdict == "identical",
         ClockMode::Real if touched => true,

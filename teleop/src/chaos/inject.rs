@@ -131,6 +131,7 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
         ended_by: None,
         gauge: Gauge::new(started, plan.duration),
         disk: disk.as_ref(),
+        cuts: Vec::new(),
     };
     loop {
         if let Some(status) = child.try_wait()? {
@@ -166,10 +167,17 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
             });
         }
     }
-    // Whatever is still held stopped must not outlive the run stopped.
+    // Whatever is still held stopped must not outlive the run stopped, nor a cut the run.
     for (pid, _) in injector.held.drain(..) {
         procs::signal(pid, libc::SIGCONT);
     }
+    for (cut, _) in injector.cuts.drain(..) {
+        if let Err(e) = cut.mend() {
+            ran.left_behind.push(format!("{e:#}"));
+        }
+    }
+    ran.left_behind
+        .extend(super::cut::rules_left(&plan.session));
     if let Some(r) = rogue {
         ran.garbage_sent = r.finish();
     }
@@ -221,6 +229,8 @@ struct Injector<'a> {
     gauge: Gauge,
     /// The run folder's own tmpfs, for `disk-full`.
     disk: Option<&'a super::disk::Tmpfs>,
+    /// Partitions in force, and when to mend them.
+    cuts: Vec<(super::cut::Cut, Instant)>,
 }
 
 impl Injector<'_> {
@@ -249,6 +259,12 @@ impl Injector<'_> {
             }
             keep
         });
+        while let Some(k) = self.cuts.iter().position(|(_, until)| now >= *until) {
+            let (cut, _) = self.cuts.swap_remove(k);
+            if let Err(e) = cut.mend() {
+                ran.left_behind.push(format!("{e:#}"));
+            }
+        }
         let faults = &self.plan.faults;
         // Lockstep: only the earliest fault's marker may go (the faults are in tick order,
         // the master's first at a tie).
@@ -334,6 +350,15 @@ impl Injector<'_> {
             Kind::Term => {
                 procs::signal(pid, libc::SIGTERM);
                 self.ended_by = Some(*f);
+            }
+            Kind::Partition => {
+                let Some(relay) = self.pid_of(Target::Relay) else {
+                    return Some(self.why_not(Target::Relay));
+                };
+                match super::cut::Cut::between(pid, relay, &self.plan.session) {
+                    Ok(cut) => self.cuts.push((cut, Instant::now() + hold)),
+                    Err(e) => return Some(format!("{e:#}")),
+                }
             }
             Kind::DiskFull => {
                 if let Some(d) = self.disk {

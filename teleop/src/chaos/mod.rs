@@ -5,6 +5,7 @@
 //! `REPORT.md` at the end. A failed run is one command to replay (`--replay SEED:RUN`).
 
 mod check;
+mod cut;
 mod disk;
 mod gauge;
 mod inject;
@@ -36,8 +37,8 @@ pub struct ChaosArgs {
     /// real time, the same draws, the outcomes measured.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The kinds of fault drawn (comma list). Default: all but `disk-full`, which mounts a
-    /// tmpfs for each run folder and so needs root.
+    /// The kinds of fault drawn (comma list). Default: all but `disk-full` and `partition`,
+    /// which mount a tmpfs or put packet-filter rules, and so need root.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = Kind::ALL.to_vec())]
     pub faults: Vec<Kind>,
     #[command(flatten)]
@@ -137,12 +138,20 @@ fn check_flags(args: &ChaosArgs) -> Result<()> {
             args.duration_s
         )));
     }
-    if let Some(k) = args.faults.iter().find(|k| k.needs_root()) {
-        if let Err(why) = disk::may_mount() {
-            return Err(bad(format!(
-                "--faults {}: mounts a tmpfs for each run folder, which needs root and the right to mount ({why})",
-                k.name()
-            )));
+    for k in &args.faults {
+        let (needs, may) = match k {
+            Kind::DiskFull => (
+                "mounts a tmpfs for each run folder, which needs root and the right to mount",
+                disk::may_mount(),
+            ),
+            Kind::Partition => (
+                "puts packet-filter rules (iptables), which needs root",
+                cut::may_filter(),
+            ),
+            _ => continue,
+        };
+        if let Err(why) = may {
+            return Err(bad(format!("--faults {}: {needs} ({why})", k.name())));
         }
     }
     if args.jobs == 0 {

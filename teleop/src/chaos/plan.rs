@@ -22,6 +22,9 @@ pub enum Kind {
     /// The run folder, a small tmpfs of its own, filled up: it stays full to the run's end.
     /// Needs root (the mount); not among the default kinds.
     DiskFull,
+    /// One arm cut from the relay, both directions, for a drawn time (packet-filter rules on
+    /// their TCP connections). Needs root; not among the default kinds.
+    Partition,
 }
 
 impl Kind {
@@ -43,18 +46,14 @@ impl Kind {
             Kind::Term => "term",
             Kind::Garbage => "garbage",
             Kind::DiskFull => "disk-full",
+            Kind::Partition => "partition",
         }
-    }
-
-    /// It needs root (a mount).
-    pub fn needs_root(self) -> bool {
-        self == Kind::DiskFull
     }
 
     /// The programs this kind may hit.
     fn targets(self) -> &'static [Target] {
         match self {
-            Kind::KillArm | Kind::Garbage => &[Target::Master, Target::Slave],
+            Kind::KillArm | Kind::Garbage | Kind::Partition => &[Target::Master, Target::Slave],
             Kind::KillRelay => &[Target::Relay],
             Kind::Stop => &[Target::Master, Target::Slave, Target::Relay],
             Kind::Term | Kind::DiskFull => &[Target::Run],
@@ -65,7 +64,7 @@ impl Kind {
     /// an instant).
     fn duration_range_s(self) -> (f64, f64) {
         match self {
-            Kind::Stop => (0.1, 2.0),
+            Kind::Stop | Kind::Partition => (0.1, 2.0),
             Kind::Garbage => (0.5, 2.0),
             Kind::KillArm | Kind::KillRelay | Kind::Term | Kind::DiskFull => (0.0, 0.0),
         }

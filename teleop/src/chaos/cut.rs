@@ -1,0 +1,207 @@
+//! `partition`: one arm cut from the relay, both directions, for a drawn time, by the kernel's
+//! packet filter: DROP rules on the TCP connections between the two processes (found in
+//! `/proc`), taken away when the time is up. What `tc netem loss 100%` would do; this VM's
+//! kernel has no queueing disciplines (docs/guide/chaos.md). Needs root.
+
+use anyhow::{bail, Context, Result};
+use std::collections::HashSet;
+use std::process::Command;
+
+/// One TCP connection's two ports, and its family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Link {
+    v6: bool,
+    /// The first process's port.
+    a_port: u16,
+    /// The other's.
+    b_port: u16,
+}
+
+/// `pid`'s established TCP connections: (v6, local port, remote port).
+fn connections(pid: i32) -> HashSet<(bool, u16, u16)> {
+    let inodes: HashSet<u64> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| {
+            d.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+                .filter_map(|t| {
+                    let t = t.to_string_lossy().into_owned();
+                    t.strip_prefix("socket:[")?.strip_suffix(']')?.parse().ok()
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let port = |addr: &str| u16::from_str_radix(addr.rsplit(':').next()?, 16).ok();
+    let mut out = HashSet::new();
+    for (table, v6) in [("tcp", false), ("tcp6", true)] {
+        let text = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")).unwrap_or_default();
+        for line in text.lines().skip(1) {
+            let w: Vec<&str> = line.split_whitespace().collect();
+            let (Some(l), Some(r), Some(st), Some(inode)) =
+                (w.get(1), w.get(2), w.get(3), w.get(9))
+            else {
+                continue;
+            };
+            let established = *st == "01";
+            if established && inode.parse().is_ok_and(|i: u64| inodes.contains(&i)) {
+                if let (Some(l), Some(r)) = (port(l), port(r)) {
+                    out.insert((v6, l, r));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The TCP connections between processes `a` and `b` (every one on this host: loopback).
+fn links(a: i32, b: i32) -> Vec<Link> {
+    let theirs = connections(b);
+    let mut v: Vec<Link> = connections(a)
+        .into_iter()
+        .filter(|(v6, l, r)| theirs.contains(&(*v6, *r, *l)))
+        .map(|(v6, a_port, b_port)| Link { v6, a_port, b_port })
+        .collect();
+    v.sort_by_key(|l| (l.v6, l.a_port, l.b_port));
+    v
+}
+
+/// The comment every rule of a run carries, so that none outlives it unnoticed.
+fn tag(session: &str) -> String {
+    format!("teleop-chaos-{session}")
+}
+
+fn filter(v6: bool, op: &str, rule: &[String]) -> Result<()> {
+    let bin = if v6 { "ip6tables" } else { "iptables" };
+    let out = Command::new(bin)
+        .args(["-w", op, "OUTPUT"])
+        .args(rule)
+        .output()
+        .with_context(|| format!("running {bin}"))?;
+    if !out.status.success() {
+        bail!(
+            "{bin} {op} OUTPUT {}: {}",
+            rule.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(())
+}
+
+/// The packet filter answers (root, and the tools are there).
+pub fn may_filter() -> Result<(), String> {
+    for bin in ["iptables", "ip6tables"] {
+        match Command::new(bin).args(["-w", "-S", "OUTPUT"]).output() {
+            Ok(o) if o.status.success() => {}
+            Ok(o) => {
+                return Err(format!(
+                    "{bin}: {}",
+                    String::from_utf8_lossy(&o.stderr).trim()
+                ))
+            }
+            Err(e) => return Err(format!("{bin}: {e}")),
+        }
+    }
+    Ok(())
+}
+
+/// A partition in force: the rules that make it.
+#[derive(Debug)]
+pub struct Cut {
+    rules: Vec<(bool, Vec<String>)>,
+}
+
+impl Cut {
+    /// Cut every TCP connection between `a` and `b`, both ways. `Err` if there is none (the
+    /// fault would cut nothing) or a rule could not be put.
+    pub fn between(a: i32, b: i32, session: &str) -> Result<Cut> {
+        let links = links(a, b);
+        if links.is_empty() {
+            bail!("no TCP connection between the two processes to cut");
+        }
+        let mut cut = Cut { rules: Vec::new() };
+        for l in links {
+            for (from, to) in [(l.a_port, l.b_port), (l.b_port, l.a_port)] {
+                let rule: Vec<String> = [
+                    "-p",
+                    "tcp",
+                    "--sport",
+                    &from.to_string(),
+                    "--dport",
+                    &to.to_string(),
+                    "-m",
+                    "comment",
+                    "--comment",
+                    &tag(session),
+                    "-j",
+                    "DROP",
+                ]
+                .map(String::from)
+                .to_vec();
+                filter(l.v6, "-I", &rule)?;
+                cut.rules.push((l.v6, rule));
+            }
+        }
+        Ok(cut)
+    }
+
+    /// Mend it: take its rules away.
+    pub fn mend(mut self) -> Result<()> {
+        for (v6, rule) in std::mem::take(&mut self.rules) {
+            filter(v6, "-D", &rule)?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Cut {
+    fn drop(&mut self) {
+        for (v6, rule) in std::mem::take(&mut self.rules) {
+            let _ = filter(v6, "-D", &rule);
+        }
+    }
+}
+
+/// Rules of `session` still in the filter: what a run must not leave behind.
+pub fn rules_left(session: &str) -> Vec<String> {
+    let tag = tag(session);
+    ["iptables", "ip6tables"]
+        .iter()
+        .filter_map(|bin| Command::new(bin).args(["-w", "-S", "OUTPUT"]).output().ok())
+        .flat_map(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter(|l| l.contains(&tag))
+                .map(String::from)
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_connection_is_found_from_both_ends() {
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let client = std::net::TcpStream::connect(listener.local_addr().unwrap()).unwrap();
+        let (server, _) = listener.accept().unwrap();
+        let (c, s) = (
+            client.local_addr().unwrap().port(),
+            server.local_addr().unwrap().port(),
+        );
+        let me = std::process::id() as i32;
+        let mine = super::connections(me);
+        assert!(
+            mine.contains(&(false, c, s)) && mine.contains(&(false, s, c)),
+            "{mine:?}"
+        );
+        // Both ends are this process: the link is found once from each end.
+        let links = super::links(me, me);
+        assert!(
+            links.iter().any(|l| (l.a_port, l.b_port) == (c, s)),
+            "{links:?}"
+        );
+        assert!(
+            links.iter().any(|l| (l.a_port, l.b_port) == (s, c)),
+            "{links:?}"
+        );
+        drop((client, server));
+    }
+}
