@@ -244,10 +244,11 @@ fn seed_2s_full_disks_end_their_runs_naming_the_file_and_leave_no_mount() {
 /// Partitions (`partition`: DROP rules on the TCP connections between an arm and the relay,
 /// both ways, for 0.1-2 s): in lockstep each run is its twin bit for bit however long its
 /// arms were cut off, and a run cut for 2.1 s in all cannot have taken less; in real time a
-/// run with a relay killed between two partitions keeps every invariant. No rule is left.
+/// run with a relay killed between two partitions keeps every invariant. Losses likewise in
+/// lockstep. No rule is left.
 /// Without root it is refused up front.
 #[test]
-fn seed_4s_partitions_leave_lockstep_runs_their_twins_and_no_rule_behind() {
+fn seed_4s_partitions_and_losses_leave_lockstep_runs_their_twins_and_no_rule_behind() {
     let _rt = realtime_guard();
     let out = scratch("chaos-partition");
     let flags = [
@@ -291,6 +292,28 @@ fn seed_4s_partitions_leave_lockstep_runs_their_twins_and_no_rule_behind() {
         .and_then(|l| l.split(',').nth(1)?.parse().ok())
         .unwrap();
     assert!(wall > 2.11, "run 0 took {wall} s: the cuts did not hold it");
+    // Loss (5-50 % of the segments dropped for 0.5-2 s): TCP retransmits what was dropped,
+    // so a lockstep run is its twin still.
+    let lossy = scratch("chaos-loss");
+    let done = campaign(&lossy, &["--runs", "8", "--seed", "4", "--faults", "loss"]);
+    assert_success(&done);
+    let text = std::fs::read_to_string(lossy.join("campaign.csv")).unwrap();
+    println!("{text}");
+    assert!(text.matches("loss:").count() >= 8, "{text}");
+    for r in self::rows(&lossy) {
+        assert_eq!(&r[col("not_applied")], "", "{r:?}");
+        assert_eq!(&r[col("verdict")], "identical", "{r:?}");
+    }
+    // What the filter's rules dropped, by its own counts, in both campaigns.
+    for (d, what) in [(&out, "partitions"), (&lossy, "losses")] {
+        let dropped: u64 = csv::Reader::from_path(d.join("timing.csv"))
+            .unwrap()
+            .deserialize::<std::collections::HashMap<String, String>>()
+            .map(|r| r.unwrap()["segments_dropped"].parse::<u64>().unwrap())
+            .sum();
+        println!("the {what} dropped {dropped} segments");
+        assert!(dropped > 0, "the {what} dropped nothing");
+    }
     let real = scratch("chaos-partition-real");
     let replay = campaign(
         &real,

@@ -146,7 +146,7 @@ fn run_ender<'a>(applied: &[&'a Fault], clock: ClockMode) -> Option<&'a Fault> {
         .find(|f| match f.kind {
             Kind::KillArm | Kind::Term | Kind::DiskFull => true,
             Kind::KillRelay => clock == ClockMode::Lockstep,
-            Kind::Stop | Kind::Garbage | Kind::Partition => false,
+            Kind::Stop | Kind::Garbage | Kind::Partition | Kind::Loss => false,
         })
         .copied()
 }
@@ -459,9 +459,9 @@ fn twin(clock: ClockMode, applied: &[&Fault], f: &Findings) -> Outcome {
     if !f.completed {
         return Ok(());
     }
-    let touched = applied
-        .iter()
-        .any(|x| matches!(x.kind, Kind::Stop | Kind::Partition) || x.target == Target::Relay);
+    let touched = applied.iter().any(|x| {
+        matches!(x.kind, Kind::Stop | Kind::Partition | Kind::Loss) || x.target == Target::Relay
+    });
     let ok = match clock {
         ClockMode::Lockstep => f.verdict == "identical",
         ClockMode::Real if touched => true,

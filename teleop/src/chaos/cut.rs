@@ -1,7 +1,8 @@
-//! `partition`: one arm cut from the relay, both directions, for a drawn time, by the kernel's
-//! packet filter: DROP rules on the TCP connections between the two processes (found in
-//! `/proc`), taken away when the time is up. What `tc netem loss 100%` would do; this VM's
-//! kernel has no queueing disciplines (docs/guide/chaos.md). Needs root.
+//! `partition` and `loss`: one arm cut from the relay, both directions, for a drawn time, or a
+//! drawn share of their segments dropped, by the kernel's packet filter: DROP rules (with the
+//! random match, for a share) on the TCP connections between the two processes (found in
+//! `/proc`), taken away when the time is up. What `tc netem loss` would do; this VM's kernel
+//! has no queueing disciplines (docs/guide/chaos.md). Needs root.
 
 use anyhow::{bail, Context, Result};
 use std::collections::HashSet;
@@ -106,20 +107,26 @@ pub fn may_filter() -> Result<(), String> {
 #[derive(Debug)]
 pub struct Cut {
     rules: Vec<(bool, Vec<String>)>,
+    /// This cut's own comment (the run's tag and its number in the run).
+    tag: String,
 }
 
 impl Cut {
-    /// Cut every TCP connection between `a` and `b`, both ways. `Err` if there is none (the
-    /// fault would cut nothing) or a rule could not be put.
-    pub fn between(a: i32, b: i32, session: &str) -> Result<Cut> {
+    /// Cut every TCP connection between `a` and `b`, both ways, or drop `share` of their
+    /// segments. `Err` if there is none (the fault would cut nothing) or a rule could not be
+    /// put.
+    pub fn between(a: i32, b: i32, session: &str, n: usize, share: Option<f64>) -> Result<Cut> {
         let links = links(a, b);
         if links.is_empty() {
             bail!("no TCP connection between the two processes to cut");
         }
-        let mut cut = Cut { rules: Vec::new() };
+        let mut cut = Cut {
+            rules: Vec::new(),
+            tag: format!("{}-{n}", tag(session)),
+        };
         for l in links {
             for (from, to) in [(l.a_port, l.b_port), (l.b_port, l.a_port)] {
-                let rule: Vec<String> = [
+                let mut rule: Vec<String> = [
                     "-p",
                     "tcp",
                     "--sport",
@@ -129,12 +136,17 @@ impl Cut {
                     "-m",
                     "comment",
                     "--comment",
-                    &tag(session),
-                    "-j",
-                    "DROP",
+                    &cut.tag,
                 ]
                 .map(String::from)
                 .to_vec();
+                if let Some(p) = share {
+                    rule.extend(
+                        ["-m", "statistic", "--mode", "random", "--probability"].map(String::from),
+                    );
+                    rule.push(format!("{p:.2}"));
+                }
+                rule.extend(["-j", "DROP"].map(String::from));
                 filter(l.v6, "-I", &rule)?;
                 cut.rules.push((l.v6, rule));
             }
@@ -142,12 +154,36 @@ impl Cut {
         Ok(cut)
     }
 
-    /// Mend it: take its rules away.
-    pub fn mend(mut self) -> Result<()> {
+    /// Mend it: take its rules away. Returns the segments they dropped (the filter's own
+    /// counts).
+    pub fn mend(mut self) -> Result<u64> {
+        let dropped = self.dropped();
         for (v6, rule) in std::mem::take(&mut self.rules) {
             filter(v6, "-D", &rule)?;
         }
-        Ok(())
+        Ok(dropped)
+    }
+
+    /// The packets this cut's rules have dropped so far (`iptables -L -v -x`: the first
+    /// column of each rule's line).
+    fn dropped(&self) -> u64 {
+        let tagged = format!("/* {} */", self.tag);
+        ["iptables", "ip6tables"]
+            .iter()
+            .filter_map(|bin| {
+                Command::new(bin)
+                    .args(["-w", "-L", "OUTPUT", "-v", "-x", "-n"])
+                    .output()
+                    .ok()
+            })
+            .flat_map(|o| {
+                String::from_utf8_lossy(&o.stdout)
+                    .lines()
+                    .filter(|l| l.contains(&tagged))
+                    .filter_map(|l| l.split_whitespace().next()?.parse::<u64>().ok())
+                    .collect::<Vec<_>>()
+            })
+            .sum()
     }
 }
 

@@ -60,6 +60,8 @@ pub struct Ran {
     pub left_behind: Vec<String>,
     /// Garbage payloads the rogue put.
     pub garbage_sent: u64,
+    /// TCP segments the partitions and losses dropped (the packet filter's counts).
+    pub segments_dropped: u64,
     /// What `teleop run` and the arms held across the relay's restarts (real time).
     pub across: Option<super::gauge::Across>,
     /// The campaign was interrupted during this run.
@@ -132,6 +134,7 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
         gauge: Gauge::new(started, plan.duration),
         disk: disk.as_ref(),
         cuts: Vec::new(),
+        cuts_made: 0,
     };
     loop {
         if let Some(status) = child.try_wait()? {
@@ -172,8 +175,9 @@ pub fn run(plan: &RunPlan<'_>) -> anyhow::Result<Ran> {
         procs::signal(pid, libc::SIGCONT);
     }
     for (cut, _) in injector.cuts.drain(..) {
-        if let Err(e) = cut.mend() {
-            ran.left_behind.push(format!("{e:#}"));
+        match cut.mend() {
+            Ok(n) => ran.segments_dropped += n,
+            Err(e) => ran.left_behind.push(format!("{e:#}")),
         }
     }
     ran.left_behind
@@ -231,6 +235,7 @@ struct Injector<'a> {
     disk: Option<&'a super::disk::Tmpfs>,
     /// Partitions in force, and when to mend them.
     cuts: Vec<(super::cut::Cut, Instant)>,
+    cuts_made: usize,
 }
 
 impl Injector<'_> {
@@ -261,8 +266,9 @@ impl Injector<'_> {
         });
         while let Some(k) = self.cuts.iter().position(|(_, until)| now >= *until) {
             let (cut, _) = self.cuts.swap_remove(k);
-            if let Err(e) = cut.mend() {
-                ran.left_behind.push(format!("{e:#}"));
+            match cut.mend() {
+                Ok(n) => ran.segments_dropped += n,
+                Err(e) => ran.left_behind.push(format!("{e:#}")),
             }
         }
         let faults = &self.plan.faults;
@@ -351,12 +357,17 @@ impl Injector<'_> {
                 procs::signal(pid, libc::SIGTERM);
                 self.ended_by = Some(*f);
             }
-            Kind::Partition => {
+            Kind::Partition | Kind::Loss => {
                 let Some(relay) = self.pid_of(Target::Relay) else {
                     return Some(self.why_not(Target::Relay));
                 };
-                match super::cut::Cut::between(pid, relay, &self.plan.session) {
-                    Ok(cut) => self.cuts.push((cut, Instant::now() + hold)),
+                let share = (f.kind == Kind::Loss).then_some(f.loss);
+                let n = self.cuts_made;
+                match super::cut::Cut::between(pid, relay, &self.plan.session, n, share) {
+                    Ok(cut) => {
+                        self.cuts_made += 1;
+                        self.cuts.push((cut, Instant::now() + hold));
+                    }
                     Err(e) => return Some(format!("{e:#}")),
                 }
             }
@@ -511,6 +522,7 @@ mod tests {
             target,
             tick,
             duration_s: 0.5,
+            loss: 0.0,
         };
         let faults = [
             f(Kind::Stop, Target::Relay, 300),

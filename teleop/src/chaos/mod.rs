@@ -37,8 +37,8 @@ pub struct ChaosArgs {
     /// real time, the same draws, the outcomes measured.
     #[arg(long, value_enum, default_value_t = ClockMode::Lockstep)]
     pub clock: ClockMode,
-    /// The kinds of fault drawn (comma list). Default: all but `disk-full` and `partition`,
-    /// which mount a tmpfs or put packet-filter rules, and so need root.
+    /// The kinds of fault drawn (comma list). Default: all but `disk-full`, `partition` and
+    /// `loss`, which mount a tmpfs or put packet-filter rules, and so need root.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = Kind::ALL.to_vec())]
     pub faults: Vec<Kind>,
     #[command(flatten)]
@@ -144,7 +144,7 @@ fn check_flags(args: &ChaosArgs) -> Result<()> {
                 "mounts a tmpfs for each run folder, which needs root and the right to mount",
                 disk::may_mount(),
             ),
-            Kind::Partition => (
+            Kind::Partition | Kind::Loss => (
                 "puts packet-filter rules (iptables), which needs root",
                 cut::may_filter(),
             ),

@@ -25,6 +25,10 @@ pub enum Kind {
     /// One arm cut from the relay, both directions, for a drawn time (packet-filter rules on
     /// their TCP connections). Needs root; not among the default kinds.
     Partition,
+    /// A drawn share (5-50 %) of the TCP segments between an arm and the relay dropped, both
+    /// directions, for a drawn time (the packet filter's random match). Needs root; not among
+    /// the default kinds.
+    Loss,
 }
 
 impl Kind {
@@ -47,13 +51,16 @@ impl Kind {
             Kind::Garbage => "garbage",
             Kind::DiskFull => "disk-full",
             Kind::Partition => "partition",
+            Kind::Loss => "loss",
         }
     }
 
     /// The programs this kind may hit.
     fn targets(self) -> &'static [Target] {
         match self {
-            Kind::KillArm | Kind::Garbage | Kind::Partition => &[Target::Master, Target::Slave],
+            Kind::KillArm | Kind::Garbage | Kind::Partition | Kind::Loss => {
+                &[Target::Master, Target::Slave]
+            }
             Kind::KillRelay => &[Target::Relay],
             Kind::Stop => &[Target::Master, Target::Slave, Target::Relay],
             Kind::Term | Kind::DiskFull => &[Target::Run],
@@ -65,7 +72,7 @@ impl Kind {
     fn duration_range_s(self) -> (f64, f64) {
         match self {
             Kind::Stop | Kind::Partition => (0.1, 2.0),
-            Kind::Garbage => (0.5, 2.0),
+            Kind::Garbage | Kind::Loss => (0.5, 2.0),
             Kind::KillArm | Kind::KillRelay | Kind::Term | Kind::DiskFull => (0.0, 0.0),
         }
     }
@@ -105,8 +112,10 @@ pub struct Fault {
     pub target: Target,
     /// At which tick of the run (`t = tick dt`).
     pub tick: u64,
-    /// For how long, s (stops, floods, a relay's time down; zero otherwise), to the ms.
+    /// For how long, s (stops, floods, cuts; zero otherwise), to the ms.
     pub duration_s: f64,
+    /// For `loss`, the share of segments dropped, to the percent (zero otherwise).
+    pub loss: f64,
 }
 
 impl fmt::Display for Fault {
@@ -120,6 +129,9 @@ impl fmt::Display for Fault {
         )?;
         if self.duration_s > 0.0 {
             write!(f, "+{:.3}s", self.duration_s)?;
+        }
+        if self.loss > 0.0 {
+            write!(f, "~{:.0}%", self.loss * 100.0)?;
         }
         Ok(())
     }
@@ -145,11 +157,18 @@ pub fn draw(seed: u64, run: u64, kinds: &[Kind], steps: u64) -> Vec<Fault> {
             let tick = ((0.1 + 0.7 * uniform()) * steps as f64) as u64;
             let (lo, hi) = kind.duration_range_s();
             let duration_s = ((lo + (hi - lo) * uniform()) * 1e3).round() / 1e3;
+            // Drawn for `loss` alone: the other kinds' draws stay what they were.
+            let loss = if kind == Kind::Loss {
+                ((0.05 + 0.45 * uniform()) * 100.0).round() / 100.0
+            } else {
+                0.0
+            };
             Fault {
                 kind,
                 target,
                 tick,
                 duration_s,
+                loss,
             }
         })
         .collect();
@@ -215,8 +234,21 @@ mod tests {
             target: Target::Relay,
             tick: 2500,
             duration_s: 0.25,
+            loss: 0.0,
         };
         assert_eq!(f.to_string(), "stop:channel-emulator@2500+0.250s");
+        let l = Fault {
+            kind: Kind::Loss,
+            target: Target::Slave,
+            loss: 0.27,
+            ..f
+        };
+        assert_eq!(l.to_string(), "loss:slave@2500+0.250s~27%");
+        for r in 0..200 {
+            for f in draw(3, r, &[Kind::Loss, Kind::Stop], 1000) {
+                assert_eq!(f.kind == Kind::Loss, (0.05..=0.5).contains(&f.loss), "{f}");
+            }
+        }
         assert_eq!(describe(&[]), "none");
     }
 }
