@@ -105,18 +105,24 @@ impl Tmpfs {
 }
 
 impl Tmpfs {
+    /// Unmount, retrying for 2 s while it is busy: a file of it may still be open for an
+    /// instant in a child another job of the campaign has forked and not yet exec'd (the
+    /// descriptors close on exec; seed 1's run 111 of an all-kinds campaign with two jobs).
     fn unmount(&mut self) -> Result<()> {
         let target = c_path(&self.dir)?;
-        // SAFETY: umount2(2) with a NUL-terminated path that outlives the call.
-        if unsafe { libc::umount2(target.as_ptr(), 0) } != 0 {
-            bail!(
-                "a tmpfs left mounted at {}: {}",
-                self.dir.display(),
-                std::io::Error::last_os_error()
-            );
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        loop {
+            // SAFETY: umount2(2) with a NUL-terminated path that outlives the call.
+            if unsafe { libc::umount2(target.as_ptr(), 0) } == 0 {
+                self.done = true;
+                return Ok(());
+            }
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() != Some(libc::EBUSY) || std::time::Instant::now() > deadline {
+                bail!("a tmpfs left mounted at {}: {e}", self.dir.display());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
         }
-        self.done = true;
-        Ok(())
     }
 }
 
