@@ -144,12 +144,7 @@ impl<'a> ArmNode<'a> {
                 .callback(move |sample| {
                     let bytes = sample.payload().to_bytes();
                     if let Ok(mut inbox) = inbox.lock() {
-                        // The clock is read under the inbox's lock: read before it, a lockstep
-                        // arm's virtual clock could still be unset (0) when the lock came after
-                        // t = 0 was set, and the sample was rejected as from the future (seed
-                        // 1's run 224 of an all-kinds campaign on a loaded VM: one of the
-                        // slave's first samples, so the master held an older one ~1.2 s later
-                        // and the run was 6e-8 m from its twin).
+                        // Under the lock, or t = 0 set in between dates it from a clock at 0.
                         let now = clock.now_unix_ns();
                         inbox.accept(&bytes, now);
                     }
