@@ -20,6 +20,15 @@ fn header(out: &Path) -> csv::StringRecord {
         .clone()
 }
 
+/// `timing.csv`'s rows, by column.
+fn timing(out: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    csv::Reader::from_path(out.join("timing.csv"))
+        .unwrap()
+        .deserialize()
+        .map(Result::unwrap)
+        .collect()
+}
+
 fn rows(out: &Path) -> Vec<csv::StringRecord> {
     csv::Reader::from_path(out.join("campaign.csv"))
         .unwrap()
@@ -120,11 +129,7 @@ fn real_time_runs_keep_every_invariant_through_a_stop_a_flood_and_a_dead_relay()
     assert_eq!(&rows[0][1], "none");
     assert!(rows[1][1].contains("garbage:master") && rows[1][1].contains("kill-relay"));
     assert!(rows[2][1].starts_with("stop:master"));
-    let timing = csv::Reader::from_path(out.join("timing.csv"))
-        .unwrap()
-        .deserialize::<std::collections::HashMap<String, String>>()
-        .map(Result::unwrap)
-        .collect::<Vec<_>>();
+    let timing = timing(&out);
     println!("{timing:?}");
     let garbage: u64 = timing[1]["garbage_sent"].parse().unwrap();
     assert!(
@@ -285,12 +290,7 @@ fn seed_4s_partitions_and_losses_leave_lockstep_runs_their_twins_and_no_rule_beh
     }
     // Run 0 was cut for 0.827 s and 1.283 s; a lockstep run needs both arms' samples, so it
     // cannot end sooner (measured 3.3 s; uncut runs take 0.25 s).
-    let wall: f64 = std::fs::read_to_string(out.join("timing.csv"))
-        .unwrap()
-        .lines()
-        .nth(1)
-        .and_then(|l| l.split(',').nth(1)?.parse().ok())
-        .unwrap();
+    let wall: f64 = timing(&out)[0]["wall_s"].parse().unwrap();
     assert!(wall > 2.11, "run 0 took {wall} s: the cuts did not hold it");
     // Loss (5-50 % of the segments dropped for 0.5-2 s): TCP retransmits what was dropped,
     // so a lockstep run is its twin still.
@@ -306,10 +306,9 @@ fn seed_4s_partitions_and_losses_leave_lockstep_runs_their_twins_and_no_rule_beh
     }
     // What the filter's rules dropped, by its own counts, in both campaigns.
     for (d, what) in [(&out, "partitions"), (&lossy, "losses")] {
-        let dropped: u64 = csv::Reader::from_path(d.join("timing.csv"))
-            .unwrap()
-            .deserialize::<std::collections::HashMap<String, String>>()
-            .map(|r| r.unwrap()["segments_dropped"].parse::<u64>().unwrap())
+        let dropped: u64 = timing(d)
+            .iter()
+            .map(|r| r["segments_dropped"].parse::<u64>().unwrap())
             .sum();
         println!("the {what} dropped {dropped} segments");
         assert!(dropped > 0, "the {what} dropped nothing");

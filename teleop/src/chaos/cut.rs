@@ -4,6 +4,7 @@
 //! `/proc`), taken away when the time is up. What `tc netem loss` would do; this VM's kernel
 //! has no queueing disciplines (docs/guide/chaos.md). Needs root.
 
+use super::procs;
 use anyhow::{bail, Context, Result};
 use std::collections::HashSet;
 use std::process::Command;
@@ -20,36 +21,14 @@ struct Link {
 
 /// `pid`'s established TCP connections: (v6, local port, remote port).
 fn connections(pid: i32) -> HashSet<(bool, u16, u16)> {
-    let inodes: HashSet<u64> = std::fs::read_dir(format!("/proc/{pid}/fd"))
-        .map(|d| {
-            d.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
-                .filter_map(|t| {
-                    let t = t.to_string_lossy().into_owned();
-                    t.strip_prefix("socket:[")?.strip_suffix(']')?.parse().ok()
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    let port = |addr: &str| u16::from_str_radix(addr.rsplit(':').next()?, 16).ok();
-    let mut out = HashSet::new();
-    for (table, v6) in [("tcp", false), ("tcp6", true)] {
-        let text = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")).unwrap_or_default();
-        for line in text.lines().skip(1) {
-            let w: Vec<&str> = line.split_whitespace().collect();
-            let (Some(l), Some(r), Some(st), Some(inode)) =
-                (w.get(1), w.get(2), w.get(3), w.get(9))
-            else {
-                continue;
-            };
-            let established = *st == "01";
-            if established && inode.parse().is_ok_and(|i: u64| inodes.contains(&i)) {
-                if let (Some(l), Some(r)) = (port(l), port(r)) {
-                    out.insert((v6, l, r));
-                }
-            }
-        }
-    }
-    out
+    let tcp = procs::tcp_sockets(pid);
+    procs::fd_targets(pid)
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|t| tcp.get(&procs::socket_inode(t)?))
+        .filter(|s| s.state == procs::TCP_ESTABLISHED)
+        .map(|s| (s.v6, s.local_port, s.remote_port))
+        .collect()
 }
 
 /// The TCP connections between processes `a` and `b` (every one on this host: loopback).

@@ -14,8 +14,9 @@ const SETTLE: Duration = Duration::from_millis(1000);
 /// How often the settled state is sampled.
 const EVERY: Duration = Duration::from_millis(100);
 
-/// The resident memory a process may gain across restarts, KiB: what its heap does in 6 s
-/// without a restart (allocator arenas, Zenoh's buffers), measured in docs/guide/chaos.md.
+/// The resident memory a process may gain across restarts, KiB: measured 1.45-1.82 MiB across
+/// one to three restarts (the new relay's shared-memory segment, Zenoh's buffers; seed 5's
+/// kill-relay runs, docs/guide/chaos.md), a margin of two.
 pub const RSS_MARGIN_KIB: u64 = 4096;
 
 /// One sample: per lasting process, its role and what it held.

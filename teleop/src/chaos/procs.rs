@@ -126,26 +126,21 @@ pub fn holdings(pid: i32) -> Option<Holdings> {
             .parse()
             .ok()
     };
-    let targets: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
-        .ok()?
-        .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
-        .map(|t| t.to_string_lossy().into_owned())
-        .collect();
-    let tcp = tcp_states(pid);
-    let socket = |t: &String| {
-        t.strip_prefix("socket:[")?
-            .strip_suffix(']')?
-            .parse::<u64>()
-            .ok()
-    };
+    let targets = fd_targets(pid)?;
+    let tcp = tcp_sockets(pid);
     let plain_fds = targets
         .iter()
-        .filter(|t| socket(t).is_none() && !(t.starts_with("/dev/shm/") && t.ends_with(".zenoh")))
+        .filter(|t| {
+            socket_inode(t).is_none() && !(t.starts_with("/dev/shm/") && t.ends_with(".zenoh"))
+        })
         .count();
     let stale_sockets = targets
         .iter()
-        .filter_map(socket)
-        .filter(|inode| tcp.get(inode).is_some_and(|st| !matches!(*st, 0x01 | 0x0A)))
+        .filter_map(|t| socket_inode(t))
+        .filter(|inode| {
+            tcp.get(inode)
+                .is_some_and(|s| !matches!(s.state, TCP_ESTABLISHED | TCP_LISTEN))
+        })
         .count();
     let names: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/task"))
         .ok()?
@@ -164,24 +159,70 @@ pub fn holdings(pid: i32) -> Option<Holdings> {
     })
 }
 
-/// The TCP sockets of `pid`'s network namespace: inode to state (`01` established, `0A`
-/// listening, `08` close-wait, ...; the kernel's `tcp_states.h`).
-fn tcp_states(pid: i32) -> std::collections::HashMap<u64, u8> {
-    let mut states = std::collections::HashMap::new();
-    for table in ["tcp", "tcp6"] {
+/// What `pid`'s descriptors point at (`/proc/<pid>/fd`): paths, `socket:[<inode>]`, ...
+pub fn fd_targets(pid: i32) -> Option<Vec<String>> {
+    Some(
+        std::fs::read_dir(format!("/proc/{pid}/fd"))
+            .ok()?
+            .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+            .map(|t| t.to_string_lossy().into_owned())
+            .collect(),
+    )
+}
+
+/// The inode of a descriptor that is a socket.
+pub fn socket_inode(target: &str) -> Option<u64> {
+    target
+        .strip_prefix("socket:[")?
+        .strip_suffix(']')?
+        .parse()
+        .ok()
+}
+
+/// A TCP socket as the kernel lists it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TcpSocket {
+    pub v6: bool,
+    pub local_port: u16,
+    pub remote_port: u16,
+    /// The kernel's `tcp_states.h`: [`TCP_ESTABLISHED`], [`TCP_LISTEN`], `08` close-wait, ...
+    pub state: u8,
+}
+
+pub const TCP_ESTABLISHED: u8 = 0x01;
+pub const TCP_LISTEN: u8 = 0x0A;
+
+/// The TCP sockets of `pid`'s network namespace (`/proc/<pid>/net/tcp{,6}`), by inode.
+pub fn tcp_sockets(pid: i32) -> std::collections::HashMap<u64, TcpSocket> {
+    let port = |addr: &str| u16::from_str_radix(addr.rsplit(':').next()?, 16).ok();
+    let mut sockets = std::collections::HashMap::new();
+    for (table, v6) in [("tcp", false), ("tcp6", true)] {
         let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
             continue;
         };
         for line in text.lines().skip(1) {
             let w: Vec<&str> = line.split_whitespace().collect();
-            if let (Some(st), Some(inode)) = (w.get(3), w.get(9)) {
-                if let (Ok(st), Ok(inode)) = (u8::from_str_radix(st, 16), inode.parse()) {
-                    states.insert(inode, st);
-                }
+            let (Some(l), Some(r), Some(st), Some(inode)) =
+                (w.get(1), w.get(2), w.get(3), w.get(9))
+            else {
+                continue;
+            };
+            if let (Some(local_port), Some(remote_port), Ok(state), Ok(inode)) =
+                (port(l), port(r), u8::from_str_radix(st, 16), inode.parse())
+            {
+                sockets.insert(
+                    inode,
+                    TcpSocket {
+                        v6,
+                        local_port,
+                        remote_port,
+                        state,
+                    },
+                );
             }
         }
     }
-    states
+    sockets
 }
 
 /// A name Zenoh's runtime pools give their threads (`zenoh-runtime`'s `ZRuntime`).
